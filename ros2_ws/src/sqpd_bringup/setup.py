@@ -1,0 +1,25 @@
+"""Installs the SQPD cell's parameter files and launch files into share/sqpd_bringup."""
+
+from glob import glob
+
+from setuptools import setup
+
+PACKAGE = "sqpd_bringup"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=[PACKAGE],
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="SQPD cell maintainers",
+    maintainer_email="dev@sqpd.invalid",
+    description="Parameter YAML and launch files of the SQPD cell.",
+    license="Apache-2.0",
+)

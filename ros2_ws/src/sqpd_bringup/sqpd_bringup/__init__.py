@@ -1,0 +1,1 @@
+"""Parameters and launch files of the SQPD cell (no code of its own)."""

@@ -1,0 +1,26 @@
+"""ament_python package of the SQPD cell nodes; executables land in lib/sqpd_ros/ (ros2 run)."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "sqpd_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="SQPD cell maintainers",
+    maintainer_email="dev@sqpd.invalid",
+    description="SQPD cell nodes: thin adapters from ROS 2 messages to sqpd_core calls and back.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "dynamics_server = sqpd_ros.dynamics_server:main",
+        ],
+    },
+)

@@ -1,0 +1,83 @@
+"""dynamics_server: serves /sqpd/predict_push (sqpd_interfaces/srv/PredictPush).
+
+Thin adapter: request message -> sqpd_core.dynamics.parse_request -> rollout -> flat poses.
+Every bad request is answered with success=false and a message; the node keeps serving.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+
+from sqpd_core.dynamics import (
+    RequestError,
+    available_backends,
+    create_backend,
+    flat_poses,
+    parse_request,
+    rollout,
+)
+from sqpd_interfaces.srv import PredictPush
+from sqpd_ros.conversions import superquadric_arrays
+from sqpd_ros.runner import run_node
+
+
+class DynamicsServer(Node):
+    """Owns one dynamics backend and answers PredictPush requests with it."""
+
+    def __init__(self) -> None:
+        super().__init__("dynamics_server")
+        backend = self.declare_parameter(
+            "backend", "static",
+            ParameterDescriptor(description=f"dynamics model: one of {available_backends()}"),
+        ).value
+        self._table_z = float(self.declare_parameter(
+            "table_z", 0.0, ParameterDescriptor(description="table top height, base frame [m]"),
+        ).value)
+        self._max_objects = int(self.declare_parameter(
+            "max_objects", 16, ParameterDescriptor(description="largest scene accepted (N)"),
+        ).value)
+        self._max_rows = int(self.declare_parameter(
+            "max_action_rows", 20000,
+            ParameterDescriptor(description="largest K*H accepted per request"),
+        ).value)
+        self._model = create_backend(backend)
+        self._service = self.create_service(PredictPush, "/sqpd/predict_push", self._on_predict)
+        self.get_logger().info(f"serving /sqpd/predict_push with backend '{backend}'")
+
+    def _on_predict(self, request: PredictPush.Request, response: PredictPush.Response):
+        t0 = time.perf_counter()
+        try:
+            arrays = superquadric_arrays(request.objects)
+            parsed = parse_request(
+                arrays["positions"], arrays["quaternions"], arrays["sizes"], arrays["e1"],
+                arrays["e2"], request.action_frame, request.horizon,
+                np.asarray(request.actions, dtype=np.float64),
+                max_objects=self._max_objects, max_rows=self._max_rows,
+            )
+            poses = rollout(self._model, parsed, self._table_z)
+        except RequestError as err:
+            response.success, response.message = False, str(err)
+            self.get_logger().warn(f"rejected PredictPush: {err}")
+            return response
+        except Exception as err:  # a backend bug must not take the service down
+            response.success, response.message = False, f"internal error: {err!r}"
+            self.get_logger().error(f"PredictPush failed: {err!r}")
+            return response
+        k, h, n = poses.shape[:3]
+        response.success, response.message = True, ""
+        response.num_sequences, response.horizon, response.num_objects = k, h, n
+        response.poses = flat_poses(poses).reshape(-1)
+        response.compute_time_ms = (time.perf_counter() - t0) * 1e3
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(DynamicsServer, args)
+
+
+if __name__ == "__main__":
+    main()

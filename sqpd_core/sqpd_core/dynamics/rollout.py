@@ -1,0 +1,206 @@
+"""Multi-step push rollouts and the validation of PredictPush requests.
+
+A request is K action sequences of H pushes each, applied to one initial scene of N objects.
+Actions come as a flat float array of K*H rows with 4 numbers each (the sqpd_interfaces
+PredictPush contract), in one of two frames:
+
+- ``ABSOLUTE``: start x, y, z [m, base frame], yaw [rad, base frame].
+- ``OBJECT_RELATIVE``: object index, yaw [rad, base frame], height above the table [m], standoff
+  [m]. The push starts ``standoff`` behind the object's centre along the push direction, i.e. at
+  centre_xy − standoff · (cos yaw, sin yaw), at height table_z + height. The centre is that of the
+  *predicted* object at that step, so a sequence can keep pushing an object that has moved.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet, PushBatch
+from sqpd_core.geometry import pose_from_pos_quat, pose_to_pos_quat
+
+E_RANGE = (0.2, 1.7)  # admissible superquadric exponents (appendix C.1)
+QUAT_NORM_TOL = 1e-3  # |‖q‖ − 1| above this is rejected rather than silently renormalised
+
+
+class ActionFrame(IntEnum):
+    """How the 4 numbers of an action row are read (values match PredictPush constants)."""
+
+    ABSOLUTE = 0
+    OBJECT_RELATIVE = 1
+
+
+class RequestError(ValueError):
+    """A PredictPush request that cannot be answered; the message says which field and why."""
+
+
+@dataclass(frozen=True)
+class PredictRequest:
+    """A validated prediction request.
+
+    Attributes:
+        objects: the initial scene (N objects, base frame).
+        actions: (K, H, 4) float64, action rows in ``frame``.
+        frame: how to read ``actions``.
+    """
+
+    objects: ObjectSet
+    actions: np.ndarray
+    frame: ActionFrame
+
+    @property
+    def num_sequences(self) -> int:
+        return int(self.actions.shape[0])
+
+    @property
+    def horizon(self) -> int:
+        return int(self.actions.shape[1])
+
+
+def parse_request(
+    positions: np.ndarray,
+    quaternions: np.ndarray,
+    sizes: np.ndarray,
+    e1: np.ndarray,
+    e2: np.ndarray,
+    action_frame: int,
+    horizon: int,
+    actions: np.ndarray,
+    *,
+    max_objects: int,
+    max_rows: int,
+) -> PredictRequest:
+    """Validate the fields of a PredictPush request and build a :class:`PredictRequest`.
+
+    Args:
+        positions: (N, 3) float64, object positions [m], base frame.
+        quaternions: (N, 4) float64, object orientations (x, y, z, w), base frame; must be unit.
+        sizes: (N, 3) float64, half-extents [m], > 0.
+        e1, e2: (N,) float64, shape exponents in [0.2, 1.7].
+        action_frame: 0 = ABSOLUTE, 1 = OBJECT_RELATIVE.
+        horizon: H >= 1 pushes per sequence; 0 means 1.
+        actions: (K*H*4,) float64, flat action rows.
+        max_objects: largest N accepted.
+        max_rows: largest K*H accepted (bounds memory and compute per call).
+
+    Raises:
+        RequestError: with a message naming the offending field and value.
+    """
+    n = len(positions)
+    if n == 0:
+        raise RequestError("objects: the scene is empty; send at least one object")
+    if n > max_objects:
+        raise RequestError(f"objects: {n} objects exceed the limit of {max_objects}")
+    fields = {"pose.position": positions, "pose.orientation": quaternions, "size": sizes,
+              "e1": e1, "e2": e2}
+    for name, values in fields.items():
+        bad = ~np.isfinite(values).reshape(n, -1).all(axis=1)
+        if bad.any():
+            raise RequestError(f"objects[{int(np.argmax(bad))}].{name} is not finite")
+    norms = np.linalg.norm(quaternions, axis=1)
+    bad = np.abs(norms - 1.0) > QUAT_NORM_TOL
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise RequestError(
+            f"objects[{i}].pose.orientation has norm {norms[i]:.6g}; a unit quaternion is required"
+        )
+    bad = (sizes <= 0).any(axis=1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise RequestError(f"objects[{i}].size {sizes[i].tolist()} must be > 0 [m]")
+    for name, values in (("e1", e1), ("e2", e2)):
+        bad = (values < E_RANGE[0]) | (values > E_RANGE[1])
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise RequestError(
+                f"objects[{i}].{name} = {values[i]:.6g} is outside [{E_RANGE[0]}, {E_RANGE[1]}]"
+            )
+    try:
+        frame = ActionFrame(action_frame)
+    except ValueError:
+        raise RequestError(
+            f"action_frame = {action_frame}; expected ABSOLUTE (0) or OBJECT_RELATIVE (1)"
+        ) from None
+    h = max(int(horizon), 1)
+    if actions.size == 0:
+        raise RequestError("actions is empty; send K*H rows of 4 numbers")
+    if actions.size % (4 * h):
+        raise RequestError(
+            f"actions has {actions.size} numbers, not a multiple of 4*horizon = {4 * h}"
+        )
+    rows = actions.size // 4
+    if rows > max_rows:
+        raise RequestError(f"K*H = {rows} action rows exceed the limit of {max_rows}")
+    table = actions.reshape(rows // h, h, 4).astype(np.float64)
+    bad = ~np.isfinite(table).reshape(rows, 4).all(axis=1)
+    if bad.any():
+        raise RequestError(f"actions row {int(np.argmax(bad))} is not finite")
+    if frame is ActionFrame.OBJECT_RELATIVE:
+        index = table[..., 0].reshape(-1)
+        bad = (index != np.round(index)) | (index < 0) | (index >= n)
+        if bad.any():
+            r = int(np.argmax(bad))
+            raise RequestError(
+                f"actions row {r}: object index {index[r]:.6g} is not one of 0..{n - 1}"
+            )
+        bad = (table[..., 2:] < 0).reshape(rows, 2).any(axis=1)
+        if bad.any():
+            raise RequestError(
+                f"actions row {int(np.argmax(bad))}: height and standoff must be >= 0 [m]"
+            )
+    poses = pose_from_pos_quat(positions, quaternions / norms[:, None])
+    objects = ObjectSet(poses=poses, sizes=sizes.astype(np.float64), e1=e1.astype(np.float64),
+                        e2=e2.astype(np.float64))
+    return PredictRequest(objects=objects, actions=table, frame=frame)
+
+
+def resolve_pushes(
+    rows: np.ndarray, frame: ActionFrame, poses: np.ndarray, table_z: float
+) -> PushBatch:
+    """Turn one step's action rows into absolute pushes.
+
+    Args:
+        rows: (K, 4) float64, action rows of one step in ``frame``.
+        frame: how to read the rows.
+        poses: (K, N, 4, 4) float64, the (predicted) object poses at this step, base frame.
+        table_z: height of the table top in the base frame [m].
+
+    Returns:
+        The K pushes, base frame.
+    """
+    if frame is ActionFrame.ABSOLUTE:
+        return PushBatch(start=rows[:, :3].copy(), yaw=rows[:, 3].copy())
+    index = rows[:, 0].astype(np.int64)
+    yaw, height, standoff = rows[:, 1], rows[:, 2], rows[:, 3]
+    centre = poses[np.arange(len(rows)), index, :2, 3]
+    direction = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+    start = np.concatenate(
+        [centre - standoff[:, None] * direction, (table_z + height)[:, None]], axis=1
+    )
+    return PushBatch(start=start, yaw=yaw.copy())
+
+
+def rollout(model: DynamicsModel, request: PredictRequest, table_z: float) -> np.ndarray:
+    """Apply every action sequence of ``request`` to its initial scene with ``model``.
+
+    All K sequences advance together: one ``model.predict`` call per step, batched over K.
+
+    Returns:
+        (K, H, N, 4, 4) float64, object poses after each step, base frame.
+    """
+    k, h = request.num_sequences, request.horizon
+    poses = np.broadcast_to(request.objects.poses, (k, *request.objects.poses.shape)).copy()
+    out = np.empty((k, h, *request.objects.poses.shape))
+    for step in range(h):
+        push = resolve_pushes(request.actions[:, step], request.frame, poses, table_z)
+        poses = model.predict(poses, request.objects, push)
+        out[:, step] = poses
+    return out
+
+
+def flat_poses(poses: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) poses -> (..., 7) float64 rows x y z qx qy qz qw (the PredictPush layout)."""
+    position, quaternion = pose_to_pos_quat(poses)
+    return np.concatenate([position, quaternion], axis=-1)
