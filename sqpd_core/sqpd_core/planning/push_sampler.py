@@ -1,0 +1,144 @@
+"""The push action sampler of appendix D.1 (data generation) and D.3 (MPC candidates).
+
+For a chosen object, a push goes through the object's centre along one of 8 world-frame
+directions θ = d·2π/8. Its start point is on the push line behind the object, at one of 4
+standoffs, and at one of 5 heights spaced by workspace_height / 4 that lie below the object's
+top. That gives at most 8 × 5 × 4 = 160 candidates per object.
+
+Project choices (the reference code's numbers are in reference facts §3.5):
+- Heights are fingertip heights above the table: ``tip_clearance + i · 0.048`` m, i = 0..4,
+  kept when below the object's top minus ``top_margin``.
+- Standoffs start at the object's footprint *support distance* along the push direction (exact
+  for boxes and cylinders in any orientation) plus ``finger_clearance``, then step by
+  ``standoff_step``: the start point never lies inside the object's footprint. The reference
+  code used min(width, depth) instead, which put starts inside long boxes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sqpd_core.data.objects import ShapeClass
+
+
+@dataclass(frozen=True)
+class PushSamplerConfig:
+    """Discretisation of the push candidates."""
+
+    num_directions: int = 8  # push directions, equally spaced over [0, 2π)
+    num_heights: int = 5  # candidate heights
+    height_step: float = 0.048  # spacing of the heights [m] (workspace height 0.192 m / 4)
+    tip_clearance: float = 0.01  # lowest fingertip height above the table [m]
+    top_margin: float = 0.01  # heights must be this far below the object's top [m]
+    num_standoffs: int = 4  # start points on the push line
+    finger_clearance: float = 0.015  # gap between footprint and fingertip at the first standoff [m]
+    standoff_step: float = 0.02  # spacing of the standoffs [m]
+    push_distance: float = 0.10  # push length [m]
+
+    def __post_init__(self) -> None:
+        for name in ("num_directions", "num_heights", "num_standoffs"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("height_step", "standoff_step", "push_distance"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0 [m], got {getattr(self, name)}")
+        for name in ("tip_clearance", "top_margin", "finger_clearance"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0 [m], got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class PushCandidates:
+    """M push candidates, base frame.
+
+    Attributes:
+        object_index: (M,) int64, the object each push is aimed at.
+        start: (M, 3) float64, fingertip start point [m].
+        yaw: (M,) float64, push direction [rad].
+    """
+
+    object_index: np.ndarray
+    start: np.ndarray
+    yaw: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.yaw)
+
+
+def object_tops(poses: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Highest point of each object's bounding box.
+
+    Args:
+        poses: (N, 4, 4) float64, base frame. sizes: (N, 3) float64 half-extents [m].
+
+    Returns:
+        (N,) float64 heights [m], base frame.
+    """
+    return poses[:, 2, 3] + np.einsum("nj,nj->n", np.abs(poses[:, 2, :3]), sizes)
+
+
+def footprint_support(poses: np.ndarray, sizes: np.ndarray, shape_class: np.ndarray,
+                      directions: np.ndarray) -> np.ndarray:
+    """Support distance of each object's footprint along planar unit directions.
+
+    Args:
+        poses: (N, 4, 4) float64, base frame. sizes: (N, 3) float64 half-extents [m].
+        shape_class: (N,) ShapeClass values; cylinders have their axis along body z.
+        directions: (D, 2) float64 unit vectors in the base xy plane.
+
+    Returns:
+        (N, D) float64 [m]: max over the object of (x − centre)·u.
+    """
+    u = np.concatenate([directions, np.zeros((len(directions), 1))], axis=1)  # (D, 3)
+    along = np.einsum("nij,di->ndj", poses[:, :3, :3], u)  # u in body coordinates, (N, D, 3)
+    box = np.einsum("ndj,nj->nd", np.abs(along), sizes)
+    radial = np.linalg.norm(along[..., :2], axis=-1)
+    cylinder = sizes[:, None, 0] * radial + sizes[:, None, 2] * np.abs(along[..., 2])
+    is_cylinder = (np.asarray(shape_class) == ShapeClass.CYLINDER)[:, None]
+    return np.where(is_cylinder, cylinder, box)
+
+
+def push_candidates(poses: np.ndarray, sizes: np.ndarray, shape_class: np.ndarray,
+                    table_z: float, config: PushSamplerConfig) -> PushCandidates:
+    """Every candidate push for every object (at most 160 per object with the defaults).
+
+    Args:
+        poses: (N, 4, 4) float64, object poses, base frame.
+        sizes: (N, 3) float64, half-extents [m].
+        shape_class: (N,) ShapeClass values.
+        table_z: table top height [m], base frame.
+        config: the discretisation.
+    """
+    yaws = 2 * np.pi * np.arange(config.num_directions) / config.num_directions
+    directions = np.stack([np.cos(yaws), np.sin(yaws)], axis=1)
+    support = footprint_support(poses, sizes, shape_class, -directions)  # behind the object
+    heights = config.tip_clearance + config.height_step * np.arange(config.num_heights)
+    tops = object_tops(poses, sizes) - table_z - config.top_margin
+    standoff_steps = config.standoff_step * np.arange(config.num_standoffs)
+
+    n, d, h, s = len(poses), len(yaws), len(heights), len(standoff_steps)
+    obj, di, hi, si = np.meshgrid(np.arange(n), np.arange(d), np.arange(h), np.arange(s),
+                                  indexing="ij")
+    keep = heights[hi] < tops[obj]
+    obj, di, hi, si = obj[keep], di[keep], hi[keep], si[keep]
+    standoff = support[obj, di] + config.finger_clearance + standoff_steps[si]
+    start = np.empty((len(obj), 3))
+    start[:, :2] = poses[obj, :2, 3] - standoff[:, None] * directions[di]
+    start[:, 2] = table_z + heights[hi]
+    return PushCandidates(object_index=obj.astype(np.int64), start=start, yaw=yaws[di])
+
+
+def sample_push(candidates: PushCandidates, rng: np.random.Generator) -> int:
+    """Index of one candidate drawn as the data generator does (appendix D.1).
+
+    The object is drawn uniformly among objects with candidates, then a candidate uniformly among
+    that object's; returns -1 when there are none.
+    """
+    if len(candidates) == 0:
+        return -1
+    objects = np.unique(candidates.object_index)
+    chosen = objects[rng.integers(len(objects))]
+    options = np.flatnonzero(candidates.object_index == chosen)
+    return int(options[rng.integers(len(options))])

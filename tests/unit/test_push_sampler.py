@@ -1,0 +1,80 @@
+"""The push action sampler of appendix D.1 (sqpd_core.planning.push_sampler)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sqpd_core.data.objects import ShapeClass
+from sqpd_core.geometry import make_pose, quat_to_matrix, se2_pose
+from sqpd_core.planning.push_sampler import (
+    PushSamplerConfig,
+    footprint_support,
+    push_candidates,
+    sample_push,
+)
+
+CONFIG = PushSamplerConfig()
+
+
+def _random_scene(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    q = rng.normal(size=(n, 4))
+    poses = make_pose(quat_to_matrix(q), rng.uniform(-0.2, 0.2, (n, 3)))
+    sizes, shapes = rng.uniform(0.01, 0.1, (n, 3)), rng.integers(0, 2, n)
+    sizes[:, 1] = np.where(shapes == ShapeClass.CYLINDER, sizes[:, 0], sizes[:, 1])  # round
+    return poses, sizes, shapes
+
+
+def test_a_tall_object_gets_all_160_candidates_and_a_flat_one_fewer() -> None:
+    poses = np.stack([se2_pose(0.4, 0.0, 0.3), se2_pose(0.6, 0.1, 0.0)])
+    poses[:, 2, 3] = [0.11, 0.01]  # table at 0: a 22 cm tall box and a 2 cm flat one
+    sizes = np.array([[0.03, 0.04, 0.11], [0.05, 0.05, 0.01]])
+    cands = push_candidates(poses, sizes, np.zeros(2, dtype=int), 0.0, CONFIG)
+    counts = np.bincount(cands.object_index, minlength=2)
+    assert counts[0] == 160  # 8 directions x 5 heights x 4 standoffs
+    assert counts[1] == 0  # 1 cm tip clearance is not below 2 cm top - 1 cm margin
+    assert set(np.round(cands.start[:, 2], 6)) == {0.01, 0.058, 0.106, 0.154, 0.202}
+
+
+def test_pushes_start_outside_the_footprint_and_aim_at_the_centre() -> None:
+    rng = np.random.default_rng(0)
+    poses, sizes, shapes = _random_scene(rng, 6)
+    cands = push_candidates(poses, sizes, shapes, -1.0, CONFIG)
+    assert len(cands) > 0
+    centre = poses[cands.object_index, :2, 3]
+    offset = centre - cands.start[:, :2]
+    direction = np.stack([np.cos(cands.yaw), np.sin(cands.yaw)], axis=1)
+    cross = offset[:, 0] * direction[:, 1] - offset[:, 1] * direction[:, 0]
+    np.testing.assert_allclose(cross, 0.0, atol=1e-12)  # the push line passes the centre
+    assert (np.einsum("md,md->m", offset, direction) > 0).all()  # the centre lies ahead
+    # Independent check of the support distance: the extreme points of each solid (box corners,
+    # dense cylinder rims) in the world frame.
+    corners = np.stack(np.meshgrid(*[[-1.0, 1.0]] * 3, indexing="ij"), -1).reshape(-1, 3)
+    phi = np.linspace(0, 2 * np.pi, 3600, endpoint=False)
+    rims = np.concatenate([np.stack([np.cos(phi), np.sin(phi), np.full_like(phi, z)], 1)
+                           for z in (-1.0, 1.0)])
+    dirs = np.array([[1.0, 0.0], [0.0, 1.0], [np.sqrt(0.5), -np.sqrt(0.5)]])
+    for i in range(len(poses)):
+        extreme = (rims if shapes[i] == ShapeClass.CYLINDER else corners) * sizes[i]
+        brute = ((extreme @ poses[i, :3, :3].T)[:, :2] @ dirs.T).max(axis=0)
+        got = footprint_support(poses[i:i + 1], sizes[i:i + 1], shapes[i:i + 1], dirs)[0]
+        np.testing.assert_allclose(got, brute, atol=1e-5)
+
+
+def test_sampling_is_seeded_and_uniform_over_objects() -> None:
+    poses, sizes, shapes = _random_scene(np.random.default_rng(1), 3)
+    poses[:, 2, 3] = 0.2
+    cands = push_candidates(poses, sizes, shapes, 0.0, CONFIG)
+    draws = [sample_push(cands, np.random.default_rng(s)) for s in range(3000)]
+    assert draws[:50] == [sample_push(cands, np.random.default_rng(s)) for s in range(50)]
+    share = np.bincount(cands.object_index[draws], minlength=3) / 3000
+    np.testing.assert_allclose(share, 1 / 3, atol=0.04)
+    empty = push_candidates(poses[:0], sizes[:0], shapes[:0], 0.0, CONFIG)
+    assert sample_push(empty, np.random.default_rng(0)) == -1
+
+
+def test_config_is_validated() -> None:
+    with pytest.raises(ValueError, match="num_directions"):
+        PushSamplerConfig(num_directions=0)
+    with pytest.raises(ValueError, match="height_step"):
+        PushSamplerConfig(height_step=-0.1)
