@@ -1,0 +1,1 @@
+"""Perception: point-cloud preprocessing, segmentation and superquadric recognition."""
