@@ -12,8 +12,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SuperquadricArray.msg"
   "msg/Push.msg"
   "srv/PredictPush.srv"
+  "srv/ResetScene.srv"
   "action/RunTask.action"
   "action/ExecutePush.action"
+  "action/MoveGripper.action"
   DEPENDENCIES builtin_interfaces geometry_msgs std_msgs
 )
 

@@ -1,0 +1,105 @@
+"""≥ 1000 generated malformed PredictPush requests, then a valid one, against a live server.
+
+Every malformed request must be answered with success=false and a non-empty message, and the
+server must still answer the valid request afterwards (it never dies).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sqpd_interfaces.srv import PredictPush
+
+from sqpd_ros.conversions import superquadric_msg
+
+pytestmark = pytest.mark.ros
+
+MAX_ROWS = 5000  # the server is started with this max_action_rows
+
+
+def _valid(rng: np.random.Generator) -> PredictPush.Request:
+    n = int(rng.integers(1, 5))
+    quats = rng.normal(size=(n, 4))
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
+    objects = [superquadric_msg(i, [0.4 + 0.1 * i, 0.0, 0.27], quats[i], [0.03, 0.03, 0.03],
+                                0.2, 1.0) for i in range(n)]
+    k, h = int(rng.integers(1, 20)), int(rng.integers(1, 4))
+    actions = np.column_stack([rng.uniform(0.2, 0.6, k * h), rng.uniform(-0.2, 0.2, k * h),
+                               np.full(k * h, 0.27), rng.uniform(-np.pi, np.pi, k * h)])
+    return PredictPush.Request(objects=objects, action_frame=PredictPush.Request.ABSOLUTE,
+                               horizon=h, actions=actions.reshape(-1))
+
+
+def _corrupt(request: PredictPush.Request, kind: str, rng: np.random.Generator) -> None:
+    """Break ``request`` in place in the way named by ``kind``."""
+    obj = request.objects[int(rng.integers(len(request.objects)))]
+    bad_number = [np.nan, np.inf, -np.inf][int(rng.integers(3))]
+    actions = np.asarray(request.actions)
+    if kind == "nonfinite_pose":
+        setattr(obj.pose.position, "xyz"[int(rng.integers(3))], bad_number)
+    elif kind == "nonfinite_quaternion":
+        setattr(obj.pose.orientation, "xyzw"[int(rng.integers(4))], bad_number)
+    elif kind == "nonfinite_shape":
+        if rng.random() < 0.5:
+            obj.size[int(rng.integers(3))] = bad_number
+        else:
+            setattr(obj, ["e1", "e2"][int(rng.integers(2))], bad_number)
+    elif kind == "nonfinite_action":
+        actions[int(rng.integers(actions.size))] = bad_number
+        request.actions = actions
+    elif kind == "bad_quaternion":
+        scale = rng.choice([0.0, rng.uniform(0.0, 0.99), rng.uniform(1.01, 100.0)])
+        q = obj.pose.orientation
+        q.x, q.y, q.z, q.w = (v * scale for v in (q.x, q.y, q.z, q.w))
+    elif kind == "e_out_of_range":
+        value = rng.choice([rng.uniform(-5.0, 0.19), rng.uniform(1.71, 10.0)])
+        setattr(obj, ["e1", "e2"][int(rng.integers(2))], float(value))
+    elif kind == "nonpositive_size":
+        obj.size[int(rng.integers(3))] = -rng.uniform(0.0, 0.1) if rng.random() < 0.8 else 0.0
+    elif kind == "wrong_action_length":
+        cut = int(rng.integers(1, 4 * request.horizon))
+        request.actions = actions[:-cut] if cut < actions.size else actions[:0]
+    elif kind == "unknown_object_index":
+        n = len(request.objects)
+        rows = actions.reshape(-1, 4)
+        rows[:, 0] = 0
+        rows[int(rng.integers(len(rows))), 0] = rng.choice([n, n + 7, -1, 0.5])
+        request.action_frame = PredictPush.Request.OBJECT_RELATIVE
+        request.actions = rows.reshape(-1)
+    elif kind == "huge_k":
+        request.horizon = 1
+        request.actions = np.zeros(4 * (MAX_ROWS + int(rng.integers(1, 10**5))))
+    elif kind == "bad_action_frame":
+        request.action_frame = int(rng.integers(2, 256))
+    elif kind == "empty_scene":
+        request.objects = []
+    else:
+        raise AssertionError(kind)
+
+
+KINDS = ["nonfinite_pose", "nonfinite_quaternion", "nonfinite_shape", "nonfinite_action",
+         "bad_quaternion", "e_out_of_range", "nonpositive_size", "wrong_action_length",
+         "unknown_object_index", "huge_k", "bad_action_frame", "empty_scene"]
+
+
+def test_malformed_requests_are_answered_and_the_server_keeps_serving(launch, ros) -> None:
+    server = launch("dynamics_server", "--ros-args", "-p", "backend:=static",
+                    "-p", f"max_action_rows:={MAX_ROWS}")
+    client = ros.node.create_client(PredictPush, "/sqpd/predict_push")
+    assert ros.spin_until(client.service_is_ready, 30.0), server.log()
+
+    rng = np.random.default_rng(2026)
+    failures = []
+    for i in range(1020):
+        kind = KINDS[i % len(KINDS)]
+        request = _valid(rng)
+        _corrupt(request, kind, rng)
+        response = ros.call(client, request)
+        if response.success or not response.message:
+            failures.append((kind, response.message))
+    assert failures == []
+    assert server.alive()
+    valid = _valid(rng)
+    response = ros.call(client, valid)
+    assert response.success, response.message
+    assert len(response.poses) == (len(valid.actions) // 4) * len(valid.objects) * 7
