@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sqpd_interfaces.srv import PredictPush
 
+from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_msg
 
 pytestmark = pytest.mark.ros
