@@ -32,8 +32,8 @@ def test_a_tall_object_gets_all_160_candidates_and_a_flat_one_fewer() -> None:
     cands = push_candidates(poses, sizes, np.zeros(2, dtype=int), 0.0, CONFIG)
     counts = np.bincount(cands.object_index, minlength=2)
     assert counts[0] == 160  # 8 directions x 5 heights x 4 standoffs
-    assert counts[1] == 0  # 1 cm tip clearance is not below 2 cm top - 1 cm margin
-    assert set(np.round(cands.start[:, 2], 6)) == {0.01, 0.058, 0.106, 0.154, 0.202}
+    assert counts[1] == 32  # only the table-height push is below the 2 cm top - 1 cm margin
+    assert set(np.round(cands.start[:, 2], 6)) == {0.0, 0.048, 0.096, 0.144, 0.192}
 
 
 def test_pushes_start_outside_the_footprint_and_aim_at_the_centre() -> None:

@@ -6,8 +6,9 @@ standoffs, and at one of 5 heights spaced by workspace_height / 4 that lie below
 top. That gives at most 8 × 5 × 4 = 160 candidates per object.
 
 Project choices (the reference code's numbers are in reference facts §3.5):
-- Heights are fingertip heights above the table: ``tip_clearance + i · 0.048`` m, i = 0..4,
-  kept when below the object's top minus ``top_margin``.
+- Heights are push-point heights above the table: ``tip_clearance + i · 0.048`` m, i = 0..4
+  (0 to 19.2 cm with the default clearance 0, as in the paper; the push primitive keeps the
+  fingers clear of the table at height 0), kept when below the object's top minus ``top_margin``.
 - Standoffs start at the object's footprint *support distance* along the push direction (exact
   for boxes and cylinders in any orientation) plus ``finger_clearance``, then step by
   ``standoff_step``: the start point never lies inside the object's footprint. The reference
@@ -30,7 +31,7 @@ class PushSamplerConfig:
     num_directions: int = 8  # push directions, equally spaced over [0, 2π)
     num_heights: int = 5  # candidate heights
     height_step: float = 0.048  # spacing of the heights [m] (workspace height 0.192 m / 4)
-    tip_clearance: float = 0.01  # lowest fingertip height above the table [m]
+    tip_clearance: float = 0.0  # lowest push-point height above the table [m]
     top_margin: float = 0.01  # heights must be this far below the object's top [m]
     num_standoffs: int = 4  # start points on the push line
     finger_clearance: float = 0.015  # gap between footprint and fingertip at the first standoff [m]

@@ -1,0 +1,53 @@
+"""sim_bridge's ``sqpd`` subcommands (registered under the ``sqpd.commands`` entry points)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def _object_range(text: str) -> tuple[int, int]:
+    low, _, high = text.partition("-")
+    try:
+        return int(low), int(high or low)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N or N-M, got {text!r}") from None
+
+
+def register_generate(subparsers: argparse._SubParsersAction) -> None:
+    """``sqpd generate``: simulated push tuples (appendix D.1), seeded, parallel, resumable."""
+    p = subparsers.add_parser(
+        "generate", help="generate push tuples in the simulated cell",
+        description="Generate push tuples in the PyBullet cell (appendix D.1). Re-running with "
+                    "the same arguments resumes an interrupted run; output is byte-identical "
+                    "for a seed, whatever the number of workers.")
+    p.add_argument("--out", type=Path, required=True, help="dataset directory (one split)")
+    p.add_argument("--tuples", type=int, required=True, help="number of tuples to write")
+    p.add_argument("--objects", type=_object_range, default=(1, 4),
+                   help="objects per scene, N or N-M (default 1-4; tuples split evenly)")
+    p.add_argument("--set", dest="object_set", choices=["known", "unknown"], default="known",
+                   help="object library (default known)")
+    p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    p.add_argument("--workers", type=int, default=1, help="parallel simulator processes")
+    p.add_argument("--pushes", type=int, default=20, help="most pushes per sequence (default 20)")
+    p.add_argument("--no-cloud", action="store_true", help="do not store the labelled cloud")
+    p.add_argument("--json", type=Path, help="write the run's figures (tuples/s, ...) here")
+    p.set_defaults(func=_run_generate)
+
+
+def _run_generate(args: argparse.Namespace) -> int:
+    from sim_bridge.generate import GenerateConfig, generate  # imports pybullet: not for --help
+
+    config = GenerateConfig(tuples=args.tuples, min_objects=args.objects[0],
+                            max_objects=args.objects[1], object_set=args.object_set,
+                            seed=args.seed, pushes=args.pushes, store_cloud=not args.no_cloud)
+    report = generate(args.out, config, workers=args.workers)
+    rate = report.written / report.wall_time if report.wall_time > 0 else 0.0
+    figures = {"out": str(args.out), "workers": args.workers, "written": report.written,
+               "total": report.total, "sequences": report.sequences,
+               "wall_time_s": round(report.wall_time, 2), "tuples_per_s": round(rate, 3)}
+    print(json.dumps(figures))
+    if args.json:
+        args.json.write_text(json.dumps(figures, indent=2))
+    return 0
