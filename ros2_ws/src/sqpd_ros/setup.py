@@ -21,6 +21,7 @@ setup(
     entry_points={
         "console_scripts": [
             "dynamics_server = sqpd_ros.dynamics_server:main",
+            "sim_bridge = sim_bridge.bridge_node:main",
         ],
     },
 )

@@ -5,17 +5,24 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """Init rclpy, build the node with ``factory``, spin until Ctrl-C or shutdown, clean up."""
+def run_node(factory: Callable[[], Node], args: list[str] | None = None,
+             executor_factory: Callable[[], Executor] = SingleThreadedExecutor) -> None:
+    """Init rclpy, build the node with ``factory``, spin until Ctrl-C or shutdown, clean up.
+
+    Nodes whose callbacks wait on each other (an action that waits for a timer) pass a
+    ``MultiThreadedExecutor`` as ``executor_factory``.
+    """
     rclpy.init(args=args)
     node = None
     try:
         node = factory()
-        rclpy.spin(node)
+        executor = executor_factory()
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
