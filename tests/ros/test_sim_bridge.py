@@ -9,10 +9,10 @@ import pytest
 from builtin_interfaces.msg import Duration
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
-from sqpd_interfaces.srv import ResetScene
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from sqpd_core import pointcloud2 as pc2
+from sqpd_interfaces.srv import ResetScene
 from sqpd_ros.conversions import cloud_buffer
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
@@ -55,7 +55,7 @@ def test_points2_has_the_azure_kinect_layout(bridge, ros) -> None:
     z = xyz[valid][:, 2]
     # NFOV 2x2 binned operating range along the optical z (the 1 mm point noise of appendix C.1
     # is added after the range cut)
-    assert 0.5 - 0.005 <= z.min() and z.max() <= 5.46 + 0.005
+    assert z.min() >= 0.5 - 0.005 and z.max() <= 5.46 + 0.005
     K = np.asarray(info.k).reshape(3, 3)
     u = K[0, 0] * xyz[valid][:, 0] / z + K[0, 2]  # the points project back into the image
     assert u.min() > -1 and u.max() < 321

@@ -3,13 +3,30 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from sqpd_core.dynamics.interface import DynamicsModel
 from sqpd_core.dynamics.static import StaticModel
 
+
+def _learned(kind: str) -> Callable[..., DynamicsModel]:
+    """Factory of a learned backend: ``(checkpoint, table_z=0.0, precision='float32',
+    num_threads=None)`` -> the model in that checkpoint, which must be of ``kind``."""
+
+    def factory(checkpoint: str | Path, **options: Any) -> DynamicsModel:
+        # Imported here so that the torch-free backends do not pay for importing torch.
+        from sqpd_core.dynamics.sqpdnet import load_model
+
+        return load_model(checkpoint, expected_kind=kind, **options)
+
+    return factory
+
+
 _FACTORIES: dict[str, Callable[..., DynamicsModel]] = {
     "static": StaticModel,
+    "sqpdnet": _learned("sqpdnet"),
+    "mlp": _learned("mlp"),
 }
 
 
