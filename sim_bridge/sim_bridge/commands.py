@@ -51,3 +51,34 @@ def _run_generate(args: argparse.Namespace) -> int:
     if args.json:
         args.json.write_text(json.dumps(figures, indent=2))
     return 0
+
+
+def register_plot_scene(subparsers: argparse._SubParsersAction) -> None:
+    """``sqpd plot-scene``: one rendered wrist-camera capture with its labelled cloud."""
+    p = subparsers.add_parser(
+        "plot-scene", help="render a random scene: depth, labels and the labelled cloud",
+        description="Drop a random scene (as sqpd generate does), capture it from the wrist "
+                    "camera at the capture pose and plot depth, labels and the 2048-point cloud.")
+    p.add_argument("--out", type=Path, required=True, help="output PNG")
+    p.add_argument("--objects", type=int, default=4, help="objects in the scene (default 4)")
+    p.add_argument("--set", dest="object_set", choices=["known", "unknown"], default="known")
+    p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    p.set_defaults(func=_run_plot_scene)
+
+
+def _run_plot_scene(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from sim_bridge.config import CameraConfig, CellConfig
+    from sim_bridge.plots import plot_capture
+    from sim_bridge.world import SimWorld
+
+    rng = np.random.default_rng(args.seed)
+    with SimWorld(CellConfig(), CameraConfig()) as world:
+        if not world.random_drop(args.object_set, args.objects, rng):
+            raise SystemExit(f"plot-scene: no acceptable scene for seed {args.seed}")
+        frame = world.render_camera(world.wrist_camera_pose(), rng)
+        plot_capture(frame, world.config, args.out, rng,
+                     f"{args.objects} {args.object_set} objects, seed {args.seed}")
+    print(f"wrote {args.out}")
+    return 0
