@@ -21,6 +21,7 @@ tuple. A sequence ends early when no candidate succeeds.
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -32,7 +33,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sim_bridge.config import CameraConfig, CellConfig
-from sim_bridge.push import PushConfig, execute_push
+from sim_bridge.push import PushConfig, execute_push, push_tool_pose
 from sim_bridge.world import SimWorld
 from sqpd_core.data.dataset import PushTuple, save_tuple
 from sqpd_core.data.objects import OBJECT_SETS
@@ -46,6 +47,10 @@ SET_CODES = {name: i for i, name in enumerate(OBJECT_SETS)}  # part of every seq
 #: vertical moves. The push itself stays quasi-static (0.05 m/s over 10 via points).
 GENERATION_PUSH = PushConfig(fast_transit=True, approach_height=0.22, retreat_height=0.22,
                              descend_speed=0.3, retreat_speed=0.4, line_step=0.04)
+#: Tool positions above the push point [m] whose arm configuration is checked for contact with
+#: the objects before a candidate is simulated; ``CONTACT_MARGIN`` [m] counts as contact.
+DESCENT_CHECK_HEIGHTS = (0.20, 0.10, 0.05, 0.02, 0.0)
+CONTACT_MARGIN = 0.001
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,30 @@ def _capture(world: SimWorld, preprocess: PreprocessConfig,
     return cloud, labels.astype(np.uint8)
 
 
+def descent_is_clear(world: SimWorld, start: np.ndarray, yaw: float, config: PushConfig) -> bool:
+    """Cheap geometric pre-check of a push's descent: False if the arm would touch an object.
+
+    Teleports the arm through IK solutions along the descent line and queries contacts, so the
+    caller must save the world state before and restore it after. Candidates that pass are still
+    simulated in full (with the collision check of :func:`execute_push`); this only skips the
+    ~0.3 s simulation of descents that are certain to hit an object. An IK failure counts as
+    clear: the planner reports it (it also tries the flipped hand).
+    """
+    robot, client = world.robot, world.client
+    q_seed = robot.joint_positions()[:7]
+    for dz in DESCENT_CHECK_HEIGHTS:
+        q = robot.solve_ik(push_tool_pose(start + np.array([0.0, 0.0, dz]), yaw, config), q_seed)
+        if q is None:
+            return True
+        robot.reset_joints(q, gripper_width=config.gripper_width)  # the push's finger opening
+        client.performCollisionDetection()  # refresh the broadphase after the teleport
+        q_seed = q
+        for body in world.object_ids:
+            if client.getClosestPoints(robot.body_id, body, CONTACT_MARGIN):
+                return False
+    return True
+
+
 def simulate_sequence(config: GenerateConfig, sequence: int) -> list[PushTuple]:
     """Run one sequence in a fresh world; returns its tuples (possibly none)."""
     rng = sequence_rng(config, sequence)
@@ -128,6 +157,12 @@ def simulate_sequence(config: GenerateConfig, sequence: int) -> list[PushTuple]:
                 if index < 0:
                     break
                 state = world.save_state()
+                clear = descent_is_clear(world, candidates.start[index],
+                                         float(candidates.yaw[index]), push_config)
+                world.restore_state(state)
+                if not clear:
+                    world.remove_state(state)
+                    continue
                 result = execute_push(world, candidates.start[index], candidates.yaw[index],
                                       sampler.push_distance, push_config, cell.capture_joints)
                 if result.success:
@@ -215,6 +250,13 @@ def _schedule(progress: _Progress, in_flight: dict[int, int], window: int) -> It
             yield count, j, progress.sequence_of(count, j)
 
 
+def _silence_native_stdout() -> None:
+    """Worker initializer: PyBullet prints to fd 1 on every connect; keep it off the bar."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
+
+
 def generate(out: Path, config: GenerateConfig, workers: int = 1,
              progress_bar: bool = True) -> GenerateReport:
     """Generate (or resume generating) a dataset into ``out``; see the module docstring."""
@@ -232,7 +274,8 @@ def generate(out: Path, config: GenerateConfig, workers: int = 1,
     in_flight: dict[int, int] = {}
     pending: dict[Future, tuple[int, int]] = {}
     context = get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                             initializer=_silence_native_stdout) as pool:
         while state.open_counts() or pending:
             for count, j, sequence in _schedule(state, in_flight, workers):
                 pending[pool.submit(simulate_sequence, config, sequence)] = (count, j)
