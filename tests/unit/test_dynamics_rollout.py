@@ -114,5 +114,5 @@ def test_static_backend_rollout_keeps_every_pose() -> None:
 
 
 def test_unknown_backend_names_the_alternatives() -> None:
-    with pytest.raises(ValueError, match="available: static"):
+    with pytest.raises(ValueError, match="available: .*static"):
         create_backend("nope")

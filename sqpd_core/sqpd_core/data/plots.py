@@ -20,8 +20,9 @@ def object_motions(tuples: Iterable[PushTuple]) -> dict[int, dict[str, np.ndarra
     out: dict[int, dict[str, list[float]]] = {}
     for t in tuples:
         dxy = np.linalg.norm(t.poses_after[:, :2, 3] - t.poses_before[:, :2, 3], axis=1) * 100
-        dyaw = np.degrees(np.abs(wrap_angle(yaw_of(t.poses_after[:, :3, :3])
-                                            - yaw_of(t.poses_before[:, :3, :3]))))
+        # rotation about world z of R_after R_before^T: valid whichever body axis points up
+        relative = t.poses_after[:, :3, :3] @ np.swapaxes(t.poses_before[:, :3, :3], -1, -2)
+        dyaw = np.degrees(np.abs(wrap_angle(yaw_of(relative))))
         entry = out.setdefault(t.num_objects, {"displacement_cm": [], "rotation_deg": []})
         entry["displacement_cm"] += dxy.tolist()
         entry["rotation_deg"] += dyaw.tolist()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
@@ -23,22 +24,29 @@ def _learned(kind: str) -> Callable[..., DynamicsModel]:
     return factory
 
 
-_FACTORIES: dict[str, Callable[..., DynamicsModel]] = {
+_BUILTIN: dict[str, Callable[..., DynamicsModel]] = {
     "static": StaticModel,
     "sqpdnet": _learned("sqpdnet"),
     "mlp": _learned("mlp"),
 }
+#: Backends other packages contribute (sim_bridge's ``pybullet``), loaded only when asked for.
+PLUGIN_GROUP = "sqpd.dynamics_backends"
+
+
+def _plugins() -> dict[str, Any]:
+    return {e.name: e for e in entry_points(group=PLUGIN_GROUP)}
 
 
 def available_backends() -> list[str]:
     """Names accepted by :func:`create_backend`, sorted."""
-    return sorted(_FACTORIES)
+    return sorted(set(_BUILTIN) | set(_plugins()))
 
 
 def create_backend(name: str, **options: Any) -> DynamicsModel:
     """Build the backend called ``name`` with its keyword ``options`` (e.g. a checkpoint path)."""
+    plugins = _plugins()
     try:
-        factory = _FACTORIES[name]
+        factory = _BUILTIN[name] if name in _BUILTIN else plugins[name].load()
     except KeyError:
         raise ValueError(
             f"unknown dynamics backend {name!r}; available: {', '.join(available_backends())}"
