@@ -20,9 +20,12 @@ from sqpd_core.dynamics import (
     parse_request,
     rollout,
 )
+from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays
 from sqpd_ros.runner import run_node
+
+LEARNED = ("sqpdnet", "mlp")
 
 
 class DynamicsServer(Node):
@@ -30,23 +33,27 @@ class DynamicsServer(Node):
 
     def __init__(self) -> None:
         super().__init__("dynamics_server")
-        backend = self.declare_parameter(
-            "backend", "static",
-            ParameterDescriptor(description=f"dynamics model: one of {available_backends()}"),
-        ).value
-        self._table_z = float(self.declare_parameter(
-            "table_z", 0.0, ParameterDescriptor(description="table top height, base frame [m]"),
-        ).value)
-        self._max_objects = int(self.declare_parameter(
-            "max_objects", 16, ParameterDescriptor(description="largest scene accepted (N)"),
-        ).value)
-        self._max_rows = int(self.declare_parameter(
-            "max_action_rows", 20000,
-            ParameterDescriptor(description="largest K*H accepted per request"),
-        ).value)
-        self._model = create_backend(backend)
+
+        def param(name, default, description):
+            return self.declare_parameter(
+                name, default, ParameterDescriptor(description=description)).value
+
+        backend = param("backend", "sqpdnet", f"dynamics model: one of {available_backends()}")
+        checkpoint = param("checkpoint", "", "checkpoint of sqpdnet/mlp; '' = the shipped one")
+        precision = param("precision", "float32", "inference precision: float32 | bfloat16")
+        threads = int(param("num_threads", 1, "torch threads (1 keeps the node from stalling "
+                                               "other processes on a small CPU)"))
+        self._table_z = float(param("table_z", 0.243, "table top height, base frame [m]"))
+        self._max_objects = int(param("max_objects", 16, "largest scene accepted (N)"))
+        self._max_rows = int(param("max_action_rows", 20000, "largest K*H accepted per request"))
+        options = {}
+        if backend in LEARNED:
+            options = {"checkpoint": checkpoint or shipped_checkpoint(backend),
+                       "table_z": self._table_z, "precision": precision, "num_threads": threads}
+        self._model = create_backend(backend, **options)
         self._service = self.create_service(PredictPush, "/sqpd/predict_push", self._on_predict)
-        self.get_logger().info(f"serving /sqpd/predict_push with backend '{backend}'")
+        source = f" from {options['checkpoint']}" if options else ""
+        self.get_logger().info(f"serving /sqpd/predict_push with backend '{backend}'{source}")
 
     def _on_predict(self, request: PredictPush.Request, response: PredictPush.Response):
         t0 = time.perf_counter()

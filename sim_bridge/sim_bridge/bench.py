@@ -1,0 +1,140 @@
+"""``sqpd bench``: latency of ``/sqpd/predict_push`` over Fast DDS next to the in-process call.
+
+Starts ``dynamics_server`` as its own process (the installed executable), builds a 4-object scene
+and K·H candidate pushes with the D.1 sampler, then times round trips from a client node and the
+same request handled in-process (parse + rollout + flattening, no transport).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from sqpd_core.data.objects import ShapeClass
+from sqpd_core.dynamics import create_backend, flat_poses, parse_request, rollout
+from sqpd_core.dynamics.checkpoints import shipped_checkpoint
+from sqpd_core.geometry import pose_to_pos_quat, se2_pose
+from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates
+from sqpd_interfaces.srv import PredictPush
+from sqpd_ros.conversions import superquadric_arrays, superquadric_msg
+
+TABLE_Z = 0.243
+CASES = {"K300_H1_N4": (300, 1, 4), "K500_H3_N4": (500, 3, 4)}
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """What to benchmark."""
+
+    backend: str = "sqpdnet"
+    checkpoint: str = ""  # '' = shipped
+    precision: str = "float32"
+    num_threads: int = 1
+    calls: int = 100  # timed calls per case
+    warmup: int = 10
+
+
+def _scene(n: int, k: int, h: int, seed: int) -> tuple[list, np.ndarray]:
+    """N boxes/cylinders on the table and K*H absolute push rows (x y z yaw) aimed at them."""
+    rng = np.random.default_rng(seed)
+    poses = np.stack([se2_pose(0.33 + 0.07 * i, rng.uniform(-0.1, 0.1), rng.uniform(-3, 3))
+                      for i in range(n)])
+    sizes = np.tile([0.025, 0.035, 0.03], (n, 1))
+    poses[:, 2, 3] = TABLE_Z + sizes[:, 2]
+    shape = np.array([ShapeClass.BOX, ShapeClass.CYLINDER] * n)[:n]
+    sizes[shape == ShapeClass.CYLINDER, 1] = sizes[shape == ShapeClass.CYLINDER, 0]
+    exps = {ShapeClass.BOX: (0.2, 0.2), ShapeClass.CYLINDER: (0.2, 1.0)}
+    pos, quat = pose_to_pos_quat(poses)
+    objects = [superquadric_msg(i, pos[i], quat[i], sizes[i], *exps[ShapeClass(shape[i])])
+               for i in range(n)]
+    cands = push_candidates(poses, sizes, shape, TABLE_Z, PushSamplerConfig())
+    pick = rng.integers(len(cands), size=k * h)
+    rows = np.column_stack([cands.start[pick], cands.yaw[pick]])
+    return objects, rows.reshape(-1)
+
+
+def _percentiles(times_s: list[float]) -> tuple[float, float]:
+    ms = np.asarray(times_s) * 1e3
+    return float(np.percentile(ms, 50)), float(np.percentile(ms, 99))
+
+
+def run_bench(config: BenchConfig) -> dict:
+    """Measure every case; returns ``{"predict_push": {case: {...}}, "config": {...}}``."""
+    checkpoint = config.checkpoint
+    learned = config.backend in ("sqpdnet", "mlp")
+    if learned and not checkpoint:
+        checkpoint = str(shipped_checkpoint(config.backend))
+    executable = shutil.which("dynamics_server")
+    if executable is None:
+        raise RuntimeError("dynamics_server is not on PATH: `source env.sh` after `make setup`")
+    argv = [executable, "--ros-args", "-p", f"backend:={config.backend}",
+            "-p", f"precision:={config.precision}", "-p", f"num_threads:={config.num_threads}",
+            "-p", f"table_z:={TABLE_Z}"]
+    if learned:
+        argv += ["-p", f"checkpoint:={checkpoint}"]
+    server = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                              start_new_session=True)
+    options = ({"checkpoint": checkpoint, "table_z": TABLE_Z, "precision": config.precision,
+                "num_threads": config.num_threads} if learned else {})
+    model = create_backend(config.backend, **options)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(f"sqpd_bench_{os.getpid()}", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    results = {}
+    try:
+        client = node.create_client(PredictPush, "/sqpd/predict_push")
+        deadline = time.monotonic() + 60.0
+        while not client.service_is_ready():
+            if time.monotonic() > deadline or server.poll() is not None:
+                raise RuntimeError("dynamics_server did not come up within 60 s")
+            executor.spin_once(timeout_sec=0.1)
+        for name, (k, h, n) in CASES.items():
+            objects, actions = _scene(n, k, h, seed=k + h)
+            request = PredictPush.Request(objects=objects, action_frame=0, horizon=h,
+                                          actions=actions)
+            service_s, compute_ms = [], []
+            for i in range(config.warmup + config.calls):
+                t0 = time.perf_counter()
+                future = client.call_async(request)
+                while not future.done():
+                    executor.spin_once(timeout_sec=0.01)
+                response = future.result()
+                if not response.success:
+                    raise RuntimeError(f"{name}: {response.message}")
+                if i >= config.warmup:
+                    service_s.append(time.perf_counter() - t0)
+                    compute_ms.append(response.compute_time_ms)
+            arrays = superquadric_arrays(objects)
+            inprocess_s = []
+            for i in range(config.warmup + config.calls):
+                t0 = time.perf_counter()
+                parsed = parse_request(arrays["positions"], arrays["quaternions"],
+                                       arrays["sizes"], arrays["e1"], arrays["e2"], 0, h,
+                                       actions, max_objects=16, max_rows=100000)
+                flat_poses(rollout(model, parsed, TABLE_Z))
+                if i >= config.warmup:
+                    inprocess_s.append(time.perf_counter() - t0)
+            s50, s99 = _percentiles(service_s)
+            i50, i99 = _percentiles(inprocess_s)
+            results[name] = {"service_p50_ms": s50, "service_p99_ms": s99,
+                             "inprocess_p50_ms": i50, "inprocess_p99_ms": i99,
+                             "server_compute_p50_ms": float(np.median(compute_ms)),
+                             "calls": config.calls}
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+        os.killpg(server.pid, signal.SIGINT)
+        server.wait(10)
+    return {"predict_push": results,
+            "config": {**config.__dict__, "checkpoint": checkpoint, "cpu_count": os.cpu_count()}}
