@@ -95,6 +95,7 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--json", type=Path, help="write the figures here")
     d.add_argument("--plot", type=Path, help="PNG of representative predictions")
     d.set_defaults(func=_run_eval_dynamics)
+    _register_eval_equivariance(which)
 
 
 def _run_eval_dynamics(args: argparse.Namespace) -> int:
@@ -122,4 +123,85 @@ def _run_eval_dynamics(args: argparse.Namespace) -> int:
         args.json.write_text(json.dumps(report, indent=2))
     if args.plot:
         plot_predictions(models, tuples, args.plot, title=f"{args.data.name}")
+    return 0
+
+
+def _register_eval_equivariance(which: argparse._SubParsersAction) -> None:
+    """``sqpd eval equivariance``: numerical SE(2) check and the appendix D.2 study."""
+    e = which.add_parser(
+        "equivariance", help="SE(2) equivariance: numerical check + single-tuple study",
+        description="Numerical check: max deviation of f(C scene, C push) from C f(scene, push) "
+                    "over random planar C, on scenes of the split (an untrained seeded SQPD-Net, "
+                    "or --checkpoint). Study (appendix D.2): SQPD-Net and the MLP trained on one "
+                    "single-object tuple each, train error vs the error on SE(2)-transformed "
+                    "copies, over several tuples.")
+    e.add_argument("--data", type=Path, required=True, help="split directory of push tuples")
+    e.add_argument("--json", type=Path, required=True, help="write the figures here")
+    e.add_argument("--plot", type=Path, help="PNG of the study's train vs test errors")
+    e.add_argument("--repeats", type=int, default=10, help="study tuples (default 10)")
+    e.add_argument("--copies", type=int, default=9,
+                   help="transformed test copies per study tuple (default 9)")
+    e.add_argument("--transforms", type=int, default=1000,
+                   help="random transforms per scene of the numerical check (default 1000)")
+    e.add_argument("--scenes", type=int, default=8,
+                   help="scenes of the numerical check (default 8)")
+    e.add_argument("--checkpoint", type=Path,
+                   help="checkpoint for the numerical check (default: untrained SQPD-Net)")
+    e.add_argument("--steps", type=int, default=None,
+                   help="Adam steps per single-tuple fit (default: the library's, 150)")
+    e.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    e.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    e.set_defaults(func=_run_eval_equivariance)
+
+
+def _run_eval_equivariance(args: argparse.Namespace) -> int:
+    import shlex
+    import sys
+    import time
+
+    import numpy as np
+    import torch
+
+    from sqpd_core.data.dataset import load_tuple, tuple_paths
+    from sqpd_core.dynamics.equivariance import (
+        DEFAULT_STEPS,
+        equivariance_study,
+        numerical_equivariance,
+        plot_equivariance_study,
+    )
+    from sqpd_core.dynamics.sqpdnet import build_net, load_model
+
+    started = time.perf_counter()
+    torch.set_num_threads(args.threads)
+    paths = tuple_paths(args.data)
+    if not paths:
+        raise SystemExit(f"eval equivariance: no tuples in {args.data}")
+    tuples = [load_tuple(p) for p in paths]
+    rng = np.random.default_rng(args.seed)
+    picked = rng.choice(len(tuples), size=min(args.scenes, len(tuples)), replace=False)
+    scenes = [tuples[i] for i in sorted(picked)]
+    if args.checkpoint:
+        model = load_model(args.checkpoint, table_z=float(scenes[0].table_z))
+    else:
+        with torch.random.fork_rng():
+            torch.manual_seed(args.seed)
+            model = build_net("sqpdnet")
+    numerical = numerical_equivariance(model, scenes, args.transforms, rng=rng)
+    numerical["checkpoint"] = str(args.checkpoint) if args.checkpoint else None
+    steps = DEFAULT_STEPS if args.steps is None else args.steps
+    study = equivariance_study(tuples, repeats=args.repeats, copies=args.copies, steps=steps,
+                               seed=args.seed, rng=rng)
+    report = {"command": "sqpd " + shlex.join(sys.argv[1:]), "data": str(args.data),
+              "numerical": numerical, "study": study,
+              "wall_time_s": time.perf_counter() - started}
+    summary = {k: {f: v[f] for f in ("train_position_cm", "test_position_cm", "test_train_ratio",
+                                     "train_orientation_deg", "test_orientation_deg")}
+               for k, v in study.items()}
+    print(json.dumps({"numerical": numerical, "study": summary,
+                      "wall_time_s": report["wall_time_s"]}, indent=2))
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(report, indent=2))
+    if args.plot:
+        plot_equivariance_study(study, args.plot, title=f"equivariance study, {args.data.name}: "
+                                f"{args.repeats} tuples x {args.copies} copies")
     return 0
