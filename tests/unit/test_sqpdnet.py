@@ -16,7 +16,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from sqpd_core.data.dataset import PushTuple, iter_split, tuple_filename
+from sqpd_core.data.dataset import PushTuple, iter_split, save_tuple
 from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics import ObjectSet, PushBatch, create_backend
 from sqpd_core.dynamics.features import (
@@ -385,18 +385,6 @@ def _synthetic_tuple(rng: np.random.Generator, sequence: int, n: int) -> PushTup
     )
 
 
-def _write_tuple(directory: Path, item: PushTuple) -> None:
-    """The on-disk tuple format (one .npz member per field) that ``load_tuple`` reads.
-
-    Written with ``np.savez_compressed`` rather than ``save_tuple``, whose
-    ``np.ascontiguousarray`` turns the 0-d fields (push_yaw, table_z, seed, ...) into shape (1,),
-    which ``load_tuple`` then rejects.
-    """
-    directory.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(directory / tuple_filename(int(item.sequence), int(item.step)),
-                        **item.to_arrays())
-
-
 @pytest.fixture(scope="module")
 def splits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("pushes")
@@ -404,7 +392,7 @@ def splits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     sizes = {"train": 48, "val": 24}
     for split, count in sizes.items():
         for seq in range(count):
-            _write_tuple(root / split, _synthetic_tuple(rng, seq, 1 + seq % 4))
+            save_tuple(root / split, _synthetic_tuple(rng, seq, 1 + seq % 4))
     return {split: root / split for split in sizes}
 
 
