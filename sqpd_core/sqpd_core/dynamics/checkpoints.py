@@ -7,13 +7,14 @@ commands that made them.
 
 from __future__ import annotations
 
-from importlib.resources import files
 from pathlib import Path
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"  # sqpd_core/sqpd_core/assets
 
 
 def shipped_checkpoint(model: str) -> Path:
     """Path of the shipped checkpoint of ``model`` ('sqpdnet' or 'mlp'); raises if absent."""
-    path = Path(str(files("sqpd_core") / "assets" / f"{model}_dynamics.pt"))
+    path = ASSETS / f"{model}_dynamics.pt"
     if not path.is_file():
         raise FileNotFoundError(f"no shipped checkpoint for {model!r} at {path}; train one with "
                                 "`sqpd train dynamics` and pass it as the `checkpoint` parameter")
