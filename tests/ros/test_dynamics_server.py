@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sqpd_interfaces.srv import PredictPush
 
 from sqpd_core.dynamics import create_backend, flat_poses, parse_request, rollout
 from sqpd_core.dynamics.checkpoints import shipped_checkpoint
+from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays, superquadric_msg
 
 pytestmark = pytest.mark.ros
