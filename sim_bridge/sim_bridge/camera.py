@@ -29,7 +29,6 @@ __all__ = [
     "opengl_projection_matrix",
     "opengl_view_matrix",
     "project_points",
-    "transform_points",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -118,23 +117,6 @@ def project_points(points: ArrayLike, K: ArrayLike) -> tuple[FloatArray, FloatAr
         uvw = p @ K.T
         uv = uvw[..., :2] / z[..., None]
     return uv, z.copy()
-
-
-def transform_points(T: ArrayLike, points: ArrayLike) -> FloatArray:
-    """Apply a rigid transform: ``T[:3, :3] @ p + T[:3, 3]`` for every point.
-
-    Args:
-        T: (4, 4) float transform, parent <- child.
-        points: (..., 3) float points in the child frame [m] (NaN propagates).
-
-    Returns:
-        (..., 3) float64 points in the parent frame [m].
-    """
-    T = np.asarray(T, dtype=np.float64)
-    p = np.asarray(points, dtype=np.float64)
-    if T.shape != (4, 4) or p.shape[-1:] != (3,):
-        raise ValueError(f"expected T (4, 4) and points (..., 3), got {T.shape}, {p.shape}")
-    return p @ T[:3, :3].T + T[:3, 3]
 
 
 def opengl_view_matrix(camera_pose: ArrayLike) -> tuple[float, ...]:

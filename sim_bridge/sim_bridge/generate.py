@@ -37,7 +37,8 @@ from sim_bridge.push import PushConfig, execute_push, push_tool_pose
 from sim_bridge.world import SimWorld
 from sqpd_core.data.dataset import PushTuple, save_tuple
 from sqpd_core.data.objects import OBJECT_SETS
-from sqpd_core.perception.preprocess import PreprocessConfig, preprocess_cloud, transform_points
+from sqpd_core.geometry import transform_points
+from sqpd_core.perception.preprocess import PreprocessConfig, preprocess_cloud
 from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates, sample_push
 
 SET_CODES = {name: i for i, name in enumerate(OBJECT_SETS)}  # part of every sequence's seed
@@ -97,7 +98,7 @@ def _capture(world: SimWorld, preprocess: PreprocessConfig,
              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Render at the current (capture) pose: (2048, 3) float32 base-frame cloud, (2048,) labels."""
     frame = world.render_camera(world.wrist_camera_pose(), rng)
-    points = transform_points(frame.points.reshape(-1, 3), frame.camera_pose)
+    points = transform_points(frame.camera_pose, frame.points.reshape(-1, 3))
     cloud, labels = preprocess_cloud(points, frame.labels.reshape(-1), preprocess, rng)
     return cloud, labels.astype(np.uint8)
 

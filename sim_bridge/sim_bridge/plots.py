@@ -12,17 +12,14 @@ import numpy as np  # noqa: E402
 
 from sim_bridge.camera import CameraFrame  # noqa: E402
 from sim_bridge.config import CellConfig  # noqa: E402
-from sqpd_core.perception.preprocess import (  # noqa: E402
-    PreprocessConfig,
-    preprocess_cloud,
-    transform_points,
-)
+from sqpd_core.geometry import transform_points  # noqa: E402
+from sqpd_core.perception.preprocess import PreprocessConfig, preprocess_cloud  # noqa: E402
 
 
 def plot_capture(frame: CameraFrame, cell: CellConfig, path: Path, rng: np.random.Generator,
                  title: str) -> None:
     """Depth [m], labels (0 = none), and the preprocessed cloud in the base frame, top view."""
-    points = transform_points(frame.points.reshape(-1, 3), frame.camera_pose)
+    points = transform_points(frame.camera_pose, frame.points.reshape(-1, 3))
     config = PreprocessConfig(workspace_center=tuple(cell.workspace_center),
                               workspace_size=tuple(cell.workspace_size),
                               workspace_height=cell.workspace_height, table_z=cell.table_top_z)

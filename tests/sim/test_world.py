@@ -19,12 +19,11 @@ from sim_bridge.camera import (
     opengl_projection_matrix,
     opengl_view_matrix,
     project_points,
-    transform_points,
 )
 from sim_bridge.config import CameraConfig, CellConfig
 from sim_bridge.world import SimWorld
 from sqpd_core.data.objects import ObjectSpec, ShapeClass, object_library
-from sqpd_core.geometry.transforms import invert_pose, make_pose, rot_z
+from sqpd_core.geometry.transforms import invert_pose, make_pose, rot_z, transform_points
 
 pytestmark = pytest.mark.sim
 

@@ -25,6 +25,7 @@ from sqpd_core.geometry.transforms import (
     se2_pose,
     skew,
     so3_exp,
+    transform_points,
     wrap_angle,
     yaw_of,
 )
@@ -47,6 +48,7 @@ __all__ = [
     "skew",
     "so3_exp",
     "tilt_angle",
+    "transform_points",
     "wrap_angle",
     "yaw_of",
 ]

@@ -377,3 +377,23 @@ def is_planar_pose(T: ArrayLike, atol: float = 1e-9, z: float | None = 0.0) -> N
     if z is not None:
         ok &= np.abs(T[..., 2, 3] - z) <= atol
     return ok
+
+
+def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Map points by a rigid transform: ``R p + t`` for every point (NaN propagates).
+
+    Args:
+        T: (4, 4) pose, target <- source frame [m].
+        points: (..., 3) points in the source frame [m]; float32 stays float32 (the arithmetic
+            is done in the points' precision), anything else is computed in float64.
+
+    Returns:
+        (..., 3) points in the target frame [m].
+    """
+    T = np.asarray(T, dtype=np.float64)
+    p = np.asarray(points)
+    if not np.issubdtype(p.dtype, np.floating):
+        p = p.astype(np.float64)
+    if T.shape != (4, 4) or p.shape[-1:] != (3,):
+        raise ValueError(f"expected T (4, 4) and points (..., 3), got {T.shape}, {p.shape}")
+    return p @ T[:3, :3].T.astype(p.dtype) + T[:3, 3].astype(p.dtype)

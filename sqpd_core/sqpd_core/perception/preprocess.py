@@ -33,11 +33,6 @@ class PreprocessConfig:
             raise ValueError(f"num_points must be >= 1, got {self.num_points}")
 
 
-def transform_points(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Map (..., 3) points by a (4, 4) pose (target <- source); dtype is preserved."""
-    return (points @ pose[:3, :3].T.astype(points.dtype)) + pose[:3, 3].astype(points.dtype)
-
-
 def workspace_mask(points: np.ndarray, config: PreprocessConfig) -> np.ndarray:
     """(M,) bool: finite points inside the workspace box and above the table margin.
 
