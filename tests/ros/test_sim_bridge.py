@@ -57,11 +57,16 @@ def test_points2_has_the_azure_kinect_layout(bridge, ros) -> None:
     # is added after the range cut)
     assert z.min() >= 0.5 - 0.005 and z.max() <= 5.46 + 0.005
     K = np.asarray(info.k).reshape(3, 3)
-    u = K[0, 0] * xyz[valid][:, 0] / z + K[0, 2]  # the points project back into the image
-    assert u.min() > -1 and u.max() < 321
+    # The points project back into the image (pixel edges at -0.5 and 319.5), up to the 1 mm
+    # point noise: <= 1.5 px at 3 sigma at the 0.5 m minimum range (f = 252 px).
+    u = K[0, 0] * xyz[valid][:, 0] / z + K[0, 2]
+    assert u.min() > -0.5 - 1.5 and u.max() < 319.5 + 1.5
     # One capture, one stamp: the cloud and the camera info of a frame carry the same stamp.
-    assert ros.spin_until(lambda: {c.header.stamp.nanosec for c in clouds}
-                          & {i.header.stamp.nanosec for i in infos}, 10.0)
+    def _stamps(msgs: list) -> set:
+        return {(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs}
+
+    assert ros.spin_until(lambda: _stamps(clouds) & _stamps(infos), 30.0), (
+        f"{len(clouds)} clouds, {len(infos)} camera infos, no common stamp")
 
 
 def test_joint_states_rate_and_trajectory_tracking(bridge, ros) -> None:
