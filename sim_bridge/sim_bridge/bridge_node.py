@@ -18,7 +18,6 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PoseArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
@@ -36,14 +35,10 @@ from sqpd_core.geometry import pose_to_pos_quat
 from sqpd_interfaces.action import MoveGripper
 from sqpd_interfaces.srv import ResetScene
 from sqpd_ros.conversions import cloud_msg, pose_msg, superquadric_msg
-from sqpd_ros.runner import run_node
+from sqpd_ros.runner import declare, run_node
 
 CAMERA_FRAME = "depth_camera_link"
 SENSOR_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # like the K4A driver
-
-
-def _param(node: Node, name: str, default, description: str):
-    return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
 
 
 class SimBridge(Node):
@@ -51,13 +46,13 @@ class SimBridge(Node):
 
     def __init__(self) -> None:
         super().__init__("sim_bridge")
-        arm_id = _param(self, "arm_id", "panda", "arm prefix: panda or fr3 (joint names, topics)")
-        self._object_set = _param(self, "object_set", "known", "initial scene: known | unknown")
-        num_objects = int(_param(self, "num_objects", 2, "objects in the initial scene"))
-        seed = int(_param(self, "seed", 0, "seed of the initial scene"))
-        tick_rate = float(_param(self, "tick_rate", 60.0, "physics ticks per second [Hz]"))
-        camera_rate = float(_param(self, "camera_rate", 5.0, "/points2 rate [Hz]"))
-        self._noise = bool(_param(self, "point_noise", True, "add the appendix C.1 point noise"))
+        arm_id = declare(self, "arm_id", "panda", "arm prefix: panda or fr3 (joint names, topics)")
+        self._object_set = declare(self, "object_set", "known", "initial scene: known | unknown")
+        num_objects = int(declare(self, "num_objects", 2, "objects in the initial scene"))
+        seed = int(declare(self, "seed", 0, "seed of the initial scene"))
+        tick_rate = float(declare(self, "tick_rate", 60.0, "physics ticks per second [Hz]"))
+        camera_rate = float(declare(self, "camera_rate", 5.0, "/points2 rate [Hz]"))
+        self._noise = bool(declare(self, "point_noise", True, "add the appendix C.1 point noise"))
 
         cell = CellConfig(robot=RobotConfig(arm_id=arm_id))
         self._world = SimWorld(cell, CameraConfig())

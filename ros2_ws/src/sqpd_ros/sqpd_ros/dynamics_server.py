@@ -7,9 +7,9 @@ Every bad request is answered with success=false and a message; the node keeps s
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from sqpd_core.dynamics import (
@@ -23,7 +23,7 @@ from sqpd_core.dynamics import (
 from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays
-from sqpd_ros.runner import run_node
+from sqpd_ros.runner import declare, run_node
 
 LEARNED = ("sqpdnet", "mlp")
 
@@ -33,11 +33,7 @@ class DynamicsServer(Node):
 
     def __init__(self) -> None:
         super().__init__("dynamics_server")
-
-        def param(name, default, description):
-            return self.declare_parameter(
-                name, default, ParameterDescriptor(description=description)).value
-
+        param = partial(declare, self)
         backend = param("backend", "sqpdnet", f"dynamics model: one of {available_backends()}")
         checkpoint = param("checkpoint", "", "checkpoint of sqpdnet/mlp; '' = the shipped one")
         precision = param("precision", "float32", "inference precision: float32 | bfloat16")

@@ -1,12 +1,19 @@
-"""The one `main()` skeleton every SQPD node uses."""
+"""What every SQPD node shares: declaring a described parameter, and the `main()` skeleton."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+
+
+def declare(node: Node, name: str, default, description: str):
+    """Declare parameter ``name`` with its default and description; return its value."""
+    return node.declare_parameter(name, default,
+                                  ParameterDescriptor(description=description)).value
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
