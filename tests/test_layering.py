@@ -1,9 +1,14 @@
-"""The layering rule: sqpd_core never imports rclpy or pybullet (ARCHITECTURE §1).
+"""The layering rules of docs/ARCHITECTURE.md ("Layers"), checked on the source and at import time.
 
-Two independent checks: a static scan of every import statement in the package source (catches
-imports hidden inside functions), and a fresh interpreter that imports every sqpd_core module and
-then inspects sys.modules (catches imports pulled in transitively). Both checks are also run
-against a deliberately bad package so the test is shown to be able to fail.
+- ``rclpy`` is imported only under ``ros2_ws/src`` (the ROS layer);
+- ``pybullet`` is imported only under ``sim_bridge`` (the simulated cell);
+- ``sqpd_core`` imports neither.
+
+Two independent checks: a static scan of every import statement (catches imports hidden inside
+functions), and a fresh interpreter that imports every module of a package and then inspects
+``sys.modules`` (catches imports pulled in transitively). Both checks are also run against
+deliberately bad packages, so the test is shown to be able to fail. Tests themselves may import
+anything, so ``tests/`` is not scanned.
 """
 
 from __future__ import annotations
@@ -18,7 +23,14 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-FORBIDDEN = ("rclpy", "pybullet")
+
+#: Source trees of the project and the top-level modules each may NOT import.
+RULES: dict[str, tuple[str, ...]] = {
+    "sqpd_core": ("rclpy", "pybullet", "pybullet_utils", "pybullet_data"),
+    "sim_bridge": ("rclpy",),
+    "ros2_ws/src": ("pybullet", "pybullet_utils", "pybullet_data"),
+    "scripts": ("rclpy", "pybullet", "pybullet_utils", "pybullet_data"),
+}
 
 _IMPORT_ALL = textwrap.dedent(
     """
@@ -35,23 +47,27 @@ _IMPORT_ALL = textwrap.dedent(
 )
 
 
-def static_violations(package_dir: Path) -> list[str]:
-    """``file:line: module`` for every import of a forbidden top-level module under package_dir."""
+def imported_modules(path: Path) -> list[tuple[int, str]]:
+    """(line, absolute module name) of every import statement in one Python file."""
     found = []
-    for path in sorted(package_dir.rglob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
-            if isinstance(node, ast.Import):
-                names = [alias.name for alias in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module]
-            else:
-                continue
-            found += [f"{path.name}:{node.lineno}: {name}" for name in names
-                      if name.split(".")[0] in FORBIDDEN]
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.append((node.lineno, node.module))
     return found
 
 
-def runtime_violations(parent: Path, package: str) -> tuple[list[str], list[str]]:
+def static_violations(tree: Path, forbidden: tuple[str, ...]) -> list[str]:
+    """``file:line: module`` for every import of a forbidden top-level module under ``tree``."""
+    return [f"{path.relative_to(tree)}:{line}: {name}"
+            for path in sorted(tree.rglob("*.py"))
+            for line, name in imported_modules(path)
+            if name.split(".")[0] in forbidden]
+
+
+def runtime_violations(parent: Path, package: str,
+                       forbidden: tuple[str, ...]) -> tuple[list[str], list[str]]:
     """Import every module of ``package`` (found under ``parent``) in a fresh interpreter.
 
     Returns (modules imported, forbidden top-level modules present in sys.modules afterwards).
@@ -59,27 +75,66 @@ def runtime_violations(parent: Path, package: str) -> tuple[list[str], list[str]
     out = subprocess.run([sys.executable, "-c", _IMPORT_ALL, str(parent), package],
                          capture_output=True, text=True, check=True, timeout=300)
     report = json.loads(out.stdout.strip().splitlines()[-1])
-    return report["modules"], [m for m in FORBIDDEN if m in report["loaded_roots"]]
+    return report["modules"], [m for m in forbidden if m in report["loaded_roots"]]
 
 
-def test_sqpd_core_source_has_no_forbidden_imports() -> None:
-    assert static_violations(REPO / "sqpd_core" / "sqpd_core") == []
+@pytest.mark.parametrize("tree", sorted(RULES))
+def test_source_tree_has_no_forbidden_imports(tree: str) -> None:
+    assert (REPO / tree).is_dir(), f"{tree} is gone: update RULES"
+    assert static_violations(REPO / tree, RULES[tree]) == []
 
 
-def test_importing_all_of_sqpd_core_loads_neither_rclpy_nor_pybullet() -> None:
-    modules, forbidden = runtime_violations(REPO / "sqpd_core", "sqpd_core")
+@pytest.mark.parametrize("package", ["sqpd_core", "sim_bridge"])
+def test_importing_a_whole_library_loads_no_forbidden_module(package: str) -> None:
+    modules, forbidden = runtime_violations(REPO / package, package, RULES[package])
     assert len(modules) > 5, f"expected to import the whole package, got only {modules}"
     assert forbidden == []
 
 
-@pytest.mark.parametrize("bad_line", ["import rclpy", "from pybullet import connect"])
-def test_both_checks_catch_a_violation(tmp_path: Path, bad_line: str) -> None:
-    package = tmp_path / "badcore"
-    (package / "sub").mkdir(parents=True)
-    (package / "__init__.py").write_text('"""A package that breaks the layering rule."""\n')
-    (package / "sub" / "__init__.py").write_text("")
-    (package / "sub" / "leak.py").write_text(f"{bad_line}\n")
-    assert static_violations(package) != []
-    pytest.importorskip(bad_line.split()[1])  # the runtime check needs the module installed
-    _, forbidden = runtime_violations(tmp_path, "badcore")
-    assert forbidden == [bad_line.split()[1]]
+def test_every_python_file_outside_tests_is_under_a_rule() -> None:
+    """A new top-level source folder must get a rule, not slip past the scan."""
+    skip = {".venv", "tests", "build", "install", "log", "data", "runs", ".git"}
+    covered = [REPO / tree for tree in RULES]
+    stray = [str(p.relative_to(REPO)) for p in REPO.rglob("*.py")
+             if not (set(p.relative_to(REPO).parts) & skip)
+             and not any(p.is_relative_to(c) for c in covered)]
+    assert stray == [], f"Python files outside every layering rule: {stray}"
+
+
+def _bad_package(root: Path, name: str, line: str, *, inside_function: bool = False) -> None:
+    (root / name / "sub").mkdir(parents=True)
+    (root / name / "__init__.py").write_text('"""A package that breaks a layering rule."""\n')
+    (root / name / "sub" / "__init__.py").write_text("")
+    source = f"def hidden():\n    {line}\n" if inside_function else f"{line}\n"
+    (root / name / "sub" / "leak.py").write_text(source)
+
+
+@pytest.mark.parametrize(("tree", "bad_line"), [
+    ("sqpd_core", "import rclpy"),
+    ("sqpd_core", "from pybullet import connect"),
+    ("sim_bridge", "import rclpy"),
+    ("sim_bridge", "from rclpy.node import Node"),
+    ("ros2_ws/src", "import pybullet"),
+])
+def test_both_checks_catch_a_violation(tmp_path: Path, tree: str, bad_line: str) -> None:
+    """``import rclpy`` put into a sim_bridge module (and the like) is reported by both checks."""
+    _bad_package(tmp_path, "badpkg", bad_line)
+    _bad_package(tmp_path, "baddef", bad_line, inside_function=True)
+    module = bad_line.split()[1].split(".")[0]
+    expected = [f"sub/leak.py:1: {bad_line.split()[1]}"]
+    assert static_violations(tmp_path / "badpkg", RULES[tree]) == expected
+    assert static_violations(tmp_path / "baddef", RULES[tree]) != []
+    _, forbidden = runtime_violations(tmp_path, "badpkg", RULES[tree])
+    assert forbidden == [module]
+
+
+def test_a_leak_into_the_real_sim_bridge_tree_is_caught(tmp_path: Path) -> None:
+    """The rule applied to a copy of the real sim_bridge with one ``import rclpy`` added."""
+    import shutil
+
+    copy = tmp_path / "sim_bridge"
+    shutil.copytree(REPO / "sim_bridge" / "sim_bridge", copy)
+    push = copy / "push.py"
+    push.write_text(push.read_text() + "\nimport rclpy  # noqa\n")
+    assert static_violations(copy, RULES["sim_bridge"]) == [
+        f"push.py:{len(push.read_text().splitlines())}: rclpy"]

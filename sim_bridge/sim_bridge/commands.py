@@ -37,7 +37,10 @@ def register_generate(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_generate(args: argparse.Namespace) -> int:
-    from sim_bridge.generate import GenerateConfig, generate  # imports pybullet: not for --help
+    from sim_bridge.datagen.generate import (  # imports pybullet: not for --help
+        GenerateConfig,
+        generate,
+    )
 
     config = GenerateConfig(tuples=args.tuples, min_objects=args.objects[0],
                             max_objects=args.objects[1], object_set=args.object_set,
@@ -69,9 +72,9 @@ def register_plot_scene(subparsers: argparse._SubParsersAction) -> None:
 def _run_plot_scene(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from sim_bridge.config import CameraConfig, CellConfig
-    from sim_bridge.plots import plot_capture
-    from sim_bridge.world import SimWorld
+    from sim_bridge.cell.config import CameraConfig, CellConfig
+    from sim_bridge.cell.world import SimWorld
+    from sim_bridge.datagen.plots import plot_capture
 
     rng = np.random.default_rng(args.seed)
     with SimWorld(CellConfig(), CameraConfig()) as world:
@@ -81,32 +84,4 @@ def _run_plot_scene(args: argparse.Namespace) -> int:
         plot_capture(frame, world.config, args.out, rng,
                      f"{args.objects} {args.object_set} objects, seed {args.seed}")
     print(f"wrote {args.out}")
-    return 0
-
-
-def register_bench(subparsers: argparse._SubParsersAction) -> None:
-    """``sqpd bench``: /sqpd/predict_push round trip p50/p99 next to the in-process call."""
-    p = subparsers.add_parser(
-        "bench", help="latency of the dynamics prediction service",
-        description="Start dynamics_server, time PredictPush round trips over Fast DDS for "
-                    "K=300,H=1,N=4 and K=500,H=3,N=4, and the same requests in-process.")
-    p.add_argument("--backend", default="sqpdnet", help="dynamics backend (default sqpdnet)")
-    p.add_argument("--checkpoint", default="", help="checkpoint ('' = shipped)")
-    p.add_argument("--precision", choices=["float32", "bfloat16"], default="float32")
-    p.add_argument("--threads", type=int, default=1, help="torch threads in both (default 1)")
-    p.add_argument("--calls", type=int, default=100, help="timed calls per case (default 100)")
-    p.add_argument("--json", type=Path, help="write the figures here")
-    p.set_defaults(func=_run_bench)
-
-
-def _run_bench(args: argparse.Namespace) -> int:
-    from sim_bridge.bench import BenchConfig, run_bench
-
-    report = run_bench(BenchConfig(backend=args.backend, checkpoint=args.checkpoint,
-                                   precision=args.precision, num_threads=args.threads,
-                                   calls=args.calls))
-    print(json.dumps(report, indent=2))
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2))
     return 0

@@ -3,9 +3,9 @@
 For each of K scenes, the N superquadrics are dropped into a fresh PyBullet world (the cell's
 workspace table, no robot) as convex meshes, and the push is executed by a kinematic pusher the
 size of the Panda's closed fingers moving ``distance`` along the push line at the primitive's
-quasi-static speed. The baseline knows the cell (table height and friction, object friction) but
-not the objects' masses: it assumes ``density`` for every object, as it would for recognised
-shapes on the real cell.
+quasi-static speed. The baseline knows the cell (table and object friction; the table height comes
+with the scene, ``ObjectSet.table_z``) but not the objects' masses: it assumes ``density`` for
+every object, as it would for recognised shapes on the real cell.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
-from sim_bridge.config import CellConfig
+from sim_bridge.cell.config import CellConfig
 from sqpd_core.dynamics.interface import ObjectSet, PushBatch
 from sqpd_core.geometry import matrix_to_quat, pose_from_pos_quat
 from sqpd_core.superquadrics import superquadric_mesh, superquadric_volume
@@ -29,7 +29,6 @@ class PhysicsBaselineConfig:
     density: float = 660.0  # assumed density of every object [kg/m³] (the library's 585–737)
     pusher_half_extents: tuple[float, float, float] = (0.01, 0.011, 0.03)  # closed fingers [m]
     pusher_clearance: float = 0.005  # pusher bottom above the push point [m] (finger corner)
-    push_distance: float = 0.10  # push length [m]
     push_speed: float = 0.05  # [m/s], the primitive's quasi-static speed
     settle_time: float = 0.5  # simulated after the push, pusher lifted away [s]
     mesh_resolution: int = 6  # superquadric mesh lattice segments per axis
@@ -55,6 +54,7 @@ class PyBulletDynamics:
     def _simulate(self, poses: np.ndarray, objects: ObjectSet, start: np.ndarray,
                   yaw: float) -> np.ndarray:
         cell, cfg = self._cell, self._config
+        distance = cell.geometry.push_distance
         client = BulletClient(connection_mode=pybullet.DIRECT)
         try:
             client.setGravity(0.0, 0.0, cell.gravity)
@@ -64,7 +64,7 @@ class PyBulletDynamics:
             half = np.asarray(cell.table_size) / 2
             table = client.createMultiBody(
                 0.0, client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half.tolist()),
-                basePosition=cell.table_center.tolist())
+                basePosition=cell.table_center_at(objects.table_z).tolist())
             client.changeDynamics(table, -1, lateralFriction=cell.table_lateral_friction)
             bodies = []
             quats = matrix_to_quat(poses[:, :3, :3])
@@ -90,10 +90,10 @@ class PyBulletDynamics:
                                            [0, 0, 0], [start[0], start[1], pusher_z],
                                            childFrameOrientation=orientation)
             direction = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-            steps = int(round(cfg.push_distance / cfg.push_speed / cell.time_step))
+            steps = int(round(distance / cfg.push_speed / cell.time_step))
             for s in range(1, steps + 1):
                 target = np.array([start[0], start[1], pusher_z]) + direction * (
-                    cfg.push_distance * s / steps)
+                    distance * s / steps)
                 client.changeConstraint(hold, target.tolist(), orientation, maxForce=500.0)
                 client.stepSimulation()
             client.removeConstraint(hold)

@@ -1,11 +1,11 @@
-"""The push primitive of SQPD-Net (appendix D.1; authors' ``sim.py``, facts §3.4 / §3.5).
+"""The push primitive of SQPD-Net (appendix D.1; as the authors' simulator executes it).
 
 A push is ``(start, yaw, distance)``: the *push point* ``start`` (3,) in the base frame [m]
 (its z is the push height, table top or above), the push direction ``yaw`` [rad] about the base
 z axis, and the travel ``distance`` [m] (0.10 m in the paper). The closed gripper is pitched
 ``pitch`` (15 deg) off vertical, leaning into the push direction: tool orientation
 ``Rz(yaw) @ Ry(pi - pitch)``, i.e. the hand z axis points down and forward. The tool tip
-(:data:`sim_bridge.robot.TOOL_TIP_OFFSET` along hand z) is placed on the tool axis through the
+(:data:`sim_bridge.cell.robot.TOOL_TIP_OFFSET` along hand z) is placed on the tool axis through the
 push point, ``tip_standoff`` behind it (back up the axis), so the fingers' extension hits the
 push point. The default standoff reproduces the authors' geometry (their finger frame 0.06 m
 above the push point): the tip is 16.5 mm above and 4.4 mm behind the push point, and the
@@ -29,7 +29,7 @@ With ``PushConfig.fast_transit`` the two transit phases (1 and 5) are *teleports
 assumes the transit is collision-free (the approach pose is above everything in the workspace).
 The contact phases 2-4 always go through the tracker.
 
-Rejections (facts §3.5) are reported in :class:`PushResult`, never raised: IK failure, any
+Rejections are reported in :class:`PushResult`, never raised: IK failure, any
 object moved more than ``collision_tolerance`` during approach + descent (a collision before the
 push), the tool more than ``reach_tolerance`` from the start (or the end) of the push line, any
 object's height changed by more than ``height_tolerance`` (fallen or tilted), any object centre
@@ -52,7 +52,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sim_bridge.robot import PandaRobot
+from sim_bridge.cell.robot import PandaRobot
+from sqpd_core.cell import CellGeometry
 from sqpd_core.geometry.transforms import make_pose, rot_z
 
 __all__ = [
@@ -104,8 +105,8 @@ _IK_PHASE_ORDER = (
 class PushConfig:
     """Parameters of the push primitive. Validated on construction (``ValueError``)."""
 
-    #: Default push travel [m] (the paper always pushes 0.10 m).
-    distance: float = 0.10
+    #: Default push travel [m] (the cell's, :attr:`CellGeometry.push_distance`).
+    distance: float = CellGeometry.push_distance
     #: Via points along the push line (paper: 10), each solved by IK.
     num_via_points: int = 10
     #: Tool tilt off vertical, leaning into the push direction [rad] (paper: 15 deg).
@@ -140,13 +141,13 @@ class PushConfig:
     phase_timeout: float = 2.0
     #: Time the scene settles after the retreat, before the final checks [s].
     settle_time: float = 0.25
-    #: Reject if any object moved more than this during approach + descent [m] (facts: 0.5 mm).
+    #: Reject if any object moved more than this during approach + descent [m] (authors': 0.5 mm).
     collision_tolerance: float = 5e-4
-    #: Reject if the tool is farther than this from the push start / end [m] (facts: 1 cm).
+    #: Reject if the tool is farther than this from the push start / end [m] (authors': 1 cm).
     reach_tolerance: float = 0.01
-    #: Reject if the tool orientation differs by more than this (Frobenius norm) (facts: 0.05).
+    #: Reject if the tool orientation differs by more than this (Frobenius norm) (authors': 0.05).
     orientation_tolerance: float = 0.05
-    #: Reject if any object's height changed by more than this [m] (facts: 0.5 mm).
+    #: Reject if any object's height changed by more than this [m] (authors': 0.5 mm).
     height_tolerance: float = 5e-4
 
     def __post_init__(self) -> None:
@@ -274,7 +275,7 @@ class _Cell(Protocol):
 
 
 class PushWorld(Protocol):
-    """What :func:`execute_push` needs from the world (``sim_bridge.world.SimWorld`` has it)."""
+    """What :func:`execute_push` needs from the world (``cell.world.SimWorld`` has it)."""
 
     @property
     def config(self) -> _Cell:

@@ -77,7 +77,7 @@ def _run_train_dynamics(args: argparse.Namespace) -> int:
 
 
 def register_eval(subparsers: argparse._SubParsersAction) -> None:
-    """``sqpd eval dynamics``: every model on the same tuples (ARCHITECTURE §7)."""
+    """``sqpd eval dynamics``: every model on the same tuples (docs/ARCHITECTURE.md, Metrics)."""
     p = subparsers.add_parser("eval", help="evaluate models on a test split",
                               description="Evaluate models on a test split.")
     which = p.add_subparsers(dest="target", metavar="TARGET", required=True)
@@ -87,8 +87,8 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
                     "error [deg], mean ± std, overall and by object count, for every model on "
                     "the same tuples; writes a PNG of representative predictions.")
     d.add_argument("--data", type=Path, required=True, help="test split directory")
-    d.add_argument("--sqpdnet", type=Path, help="SQPD-Net checkpoint (best.pt)")
-    d.add_argument("--mlp", type=Path, help="MLP baseline checkpoint")
+    d.add_argument("--sqpdnet", type=Path, help="SQPD-Net checkpoint (default: the shipped one)")
+    d.add_argument("--mlp", type=Path, help="MLP baseline checkpoint (default: the shipped one)")
     d.add_argument("--models", default="sqpdnet,mlp,pybullet,static",
                    help="comma-separated models to evaluate (default all four)")
     d.add_argument("--limit", type=int, help="only the first N tuples")
@@ -101,19 +101,15 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
 def _run_eval_dynamics(args: argparse.Namespace) -> int:
     from sqpd_core.data.dataset import load_tuple, tuple_paths
     from sqpd_core.dynamics.evaluation import evaluate_models, plot_predictions
-    from sqpd_core.dynamics.registry import create_backend
+    from sqpd_core.dynamics.registry import create_backend, is_learned
 
     paths = tuple_paths(args.data)[: args.limit]
     if not paths:
         raise SystemExit(f"eval dynamics: no tuples in {args.data}")
     tuples = [load_tuple(p) for p in paths]
-    table_z = float(tuples[0].table_z)
     models = {}
     for name in [m.strip() for m in args.models.split(",") if m.strip()]:
-        checkpoint = getattr(args, name, None) if name in ("sqpdnet", "mlp") else None
-        if name in ("sqpdnet", "mlp") and checkpoint is None:
-            raise SystemExit(f"eval dynamics: --{name} CHECKPOINT is needed to evaluate {name}")
-        options = {"checkpoint": checkpoint, "table_z": table_z} if checkpoint else {}
+        options = {"checkpoint": getattr(args, name)} if is_learned(name) else {}
         models[name] = create_backend(name, **options)
     report = evaluate_models(models, tuples, progress=True)
     report["data"] = str(args.data)
@@ -131,10 +127,10 @@ def _register_eval_equivariance(which: argparse._SubParsersAction) -> None:
     e = which.add_parser(
         "equivariance", help="SE(2) equivariance: numerical check + single-tuple study",
         description="Numerical check: max deviation of f(C scene, C push) from C f(scene, push) "
-                    "over random planar C, on scenes of the split (an untrained seeded SQPD-Net, "
-                    "or --checkpoint). Study (appendix D.2): SQPD-Net and the MLP trained on one "
-                    "single-object tuple each, train error vs the error on SE(2)-transformed "
-                    "copies, over several tuples.")
+                    "over random planar C, on scenes of the split (the shipped SQPD-Net, "
+                    "--checkpoint, or --untrained). Study (appendix D.2): SQPD-Net and the MLP "
+                    "trained on one single-object tuple each, train error vs the error on "
+                    "SE(2)-transformed copies, over several tuples.")
     e.add_argument("--data", type=Path, required=True, help="split directory of push tuples")
     e.add_argument("--json", type=Path, required=True, help="write the figures here")
     e.add_argument("--plot", type=Path, help="PNG of the study's train vs test errors")
@@ -146,7 +142,9 @@ def _register_eval_equivariance(which: argparse._SubParsersAction) -> None:
     e.add_argument("--scenes", type=int, default=8,
                    help="scenes of the numerical check (default 8)")
     e.add_argument("--checkpoint", type=Path,
-                   help="checkpoint for the numerical check (default: untrained SQPD-Net)")
+                   help="SQPD-Net checkpoint of the numerical check (default: the shipped one)")
+    e.add_argument("--untrained", action="store_true",
+                   help="check a freshly initialised, seeded SQPD-Net instead of a checkpoint")
     e.add_argument("--steps", type=int, default=None,
                    help="Adam steps per single-tuple fit (default: the library's, 150)")
     e.add_argument("--seed", type=int, default=0, help="seed (default 0)")
@@ -163,6 +161,7 @@ def _run_eval_equivariance(args: argparse.Namespace) -> int:
     import torch
 
     from sqpd_core.data.dataset import load_tuple, tuple_paths
+    from sqpd_core.dynamics.checkpoints import shipped_checkpoint
     from sqpd_core.dynamics.equivariance import (
         DEFAULT_STEPS,
         equivariance_study,
@@ -180,14 +179,15 @@ def _run_eval_equivariance(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(args.seed)
     picked = rng.choice(len(tuples), size=min(args.scenes, len(tuples)), replace=False)
     scenes = [tuples[i] for i in sorted(picked)]
-    if args.checkpoint:
-        model = load_model(args.checkpoint, table_z=float(scenes[0].table_z))
-    else:
+    checkpoint = None if args.untrained else args.checkpoint or shipped_checkpoint("sqpdnet")
+    if checkpoint is None:
         with torch.random.fork_rng():
             torch.manual_seed(args.seed)
             model = build_net("sqpdnet")
+    else:
+        model = load_model(checkpoint, expected_kind="sqpdnet")
     numerical = numerical_equivariance(model, scenes, args.transforms, rng=rng)
-    numerical["checkpoint"] = str(args.checkpoint) if args.checkpoint else None
+    numerical["checkpoint"] = str(checkpoint) if checkpoint else "untrained (seeded)"
     steps = DEFAULT_STEPS if args.steps is None else args.steps
     study = equivariance_study(tuples, repeats=args.repeats, copies=args.copies, steps=steps,
                                seed=args.seed, rng=rng)

@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sqpd_core.cell import CellGeometry
 from sqpd_core.dynamics import create_backend, flat_poses, parse_request, rollout
-from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays, superquadric_msg
 
 pytestmark = pytest.mark.ros
-TABLE_Z = 0.243
+TABLE_Z = CellGeometry.table_z
 
 
 def _objects() -> list:
@@ -47,9 +47,9 @@ def test_service_matches_the_in_process_rollout(launch, ros, frame: int) -> None
     arrays = superquadric_arrays(objects)
     parsed = parse_request(arrays["positions"], arrays["quaternions"], arrays["sizes"],
                            arrays["e1"], arrays["e2"], frame, h, actions.reshape(-1),
-                           max_objects=16, max_rows=20000)
-    model = create_backend("sqpdnet", checkpoint=shipped_checkpoint("sqpdnet"), table_z=TABLE_Z)
-    expected = flat_poses(rollout(model, parsed, TABLE_Z))
+                           table_z=TABLE_Z, max_objects=16, max_rows=20000)
+    model = create_backend("sqpdnet")
+    expected = flat_poses(rollout(model, parsed))
     np.testing.assert_allclose(got[..., :3], expected[..., :3], atol=1e-6)
     dots = np.abs(np.sum(got[..., 3:] * expected[..., 3:], axis=-1))  # q ~ -q
     np.testing.assert_allclose(dots, 1.0, atol=1e-6)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_bridge.generate import GenerateConfig, generate
+from sim_bridge.datagen.generate import GenerateConfig, generate
 from sqpd_core.data.dataset import iter_split, tuple_paths
 
 pytestmark = pytest.mark.sim

@@ -15,7 +15,8 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from sim_bridge.config import CameraConfig, CellConfig
+from sim_bridge.cell.config import CameraConfig, CellConfig
+from sim_bridge.cell.world import SimWorld
 from sim_bridge.push import (
     PHASES,
     PushConfig,
@@ -26,14 +27,13 @@ from sim_bridge.push import (
     plan_push,
     push_tool_pose,
 )
-from sim_bridge.world import SimWorld
 from sqpd_core.data.objects import ObjectSpec, ShapeClass
 from sqpd_core.geometry.transforms import make_pose, rot_z
 
 pytestmark = pytest.mark.sim
 
 CELL = CellConfig()
-TABLE_Z = CELL.table_top_z
+TABLE_Z = CELL.geometry.table_z
 CAPTURE = np.asarray(CELL.capture_joints)
 BOX5 = ObjectSpec("box_5cm", ShapeClass.BOX, (0.05, 0.05, 0.05))
 FAST = PushConfig(fast_transit=True)

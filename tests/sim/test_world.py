@@ -1,4 +1,4 @@
-"""Tests of the simulated cell (sim_bridge.world / config / camera) on real PyBullet physics.
+"""Tests of the simulated cell (sim_bridge.cell.world / config / camera) on real PyBullet physics.
 
 Independent references: the objects' exact geometry (box corners, cylinder rims) computed here
 from the spec and pose; the pinhole model evaluated by hand; plain numpy statistics for the
@@ -13,15 +13,15 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from sim_bridge.camera import (
+from sim_bridge.cell.camera import (
     add_point_noise,
     backproject_depth,
     opengl_projection_matrix,
     opengl_view_matrix,
     project_points,
 )
-from sim_bridge.config import CameraConfig, CellConfig
-from sim_bridge.world import SimWorld
+from sim_bridge.cell.config import CameraConfig, CellConfig
+from sim_bridge.cell.world import SimWorld
 from sqpd_core.data.objects import ObjectSpec, ShapeClass, object_library
 from sqpd_core.geometry.transforms import invert_pose, make_pose, rot_z, transform_points
 
@@ -29,7 +29,7 @@ pytestmark = pytest.mark.sim
 
 CELL = CellConfig()
 CAMERA = CameraConfig()
-TABLE_TOP = CELL.table_top_z
+TABLE_TOP = CELL.geometry.table_z
 
 
 def surface_samples(spec: ObjectSpec, pose: np.ndarray) -> np.ndarray:
@@ -258,7 +258,7 @@ def test_rendered_cloud_geometry_and_labels(world: SimWorld) -> None:
     frame = world.render_camera(pose)
     points = transform_points(pose, frame.points.reshape(-1, 3))
     labels = frame.labels.ravel()
-    # Table top: everything unlabelled over the inner workspace lies on z = table_top_z.
+    # Table top: everything unlabelled over the inner workspace lies on z = geometry.table_z.
     table = ((labels == 0) & (points[:, 0] > 0.2) & (points[:, 0] < 0.64)
              & (np.abs(points[:, 1]) < 0.24))
     assert np.count_nonzero(table) > 10_000

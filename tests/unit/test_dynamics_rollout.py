@@ -15,7 +15,7 @@ from sqpd_core.dynamics import (
     rollout,
 )
 
-LIMITS = {"max_objects": 8, "max_rows": 1000}
+LIMITS = {"table_z": 0.5, "max_objects": 8, "max_rows": 1000}
 
 
 def _fields(n: int = 2) -> dict:
@@ -98,7 +98,7 @@ def test_object_relative_pushes_follow_the_predicted_object() -> None:
             starts.append(push.start.copy())
             return super().predict(poses, objects, push)
 
-    poses = rollout(_Recorder(), request, table_z=0.5)
+    poses = rollout(_Recorder(), request)
     assert poses.shape == (1, 3, 2, 4, 4)
     for step, start in enumerate(starts):  # object 1 starts at x = 0.1 and moves 1 cm per step
         np.testing.assert_allclose(start, [[0.1 + 0.01 * step - 0.05, 0.0, 0.52]])
@@ -107,7 +107,7 @@ def test_object_relative_pushes_follow_the_predicted_object() -> None:
 
 def test_static_backend_rollout_keeps_every_pose() -> None:
     request = _parse(horizon=2, actions=np.tile([0.0, 0.0, 0.02, 0.0], 6))
-    poses = rollout(create_backend("static"), request, table_z=0.0)
+    poses = rollout(create_backend("static"), request)
     assert poses.shape == (3, 2, 2, 4, 4)
     np.testing.assert_array_equal(poses, np.broadcast_to(request.objects.poses, poses.shape))
     assert request.frame is ActionFrame.ABSOLUTE

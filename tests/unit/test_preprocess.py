@@ -8,21 +8,22 @@ import pytest
 from sqpd_core.perception.preprocess import PreprocessConfig, preprocess_cloud, resample
 
 CONFIG = PreprocessConfig()
+TABLE_Z = CONFIG.geometry.table_z
 
 
 def test_crop_removes_table_outside_points_and_nans_and_keeps_labels() -> None:
     rng = np.random.default_rng(0)
     table = np.column_stack([rng.uniform(0.15, 0.66, 3000), rng.uniform(-0.25, 0.25, 3000),
-                             np.full(3000, CONFIG.table_z)])
+                             np.full(3000, TABLE_Z)])
     box = np.column_stack([rng.uniform(0.38, 0.42, 3000), rng.uniform(-0.02, 0.02, 3000),
-                           rng.uniform(CONFIG.table_z + 0.005, CONFIG.table_z + 0.05, 3000)])
+                           rng.uniform(TABLE_Z + 0.005, TABLE_Z + 0.05, 3000)])
     outside = box + [0.5, 0.0, 0.0]
     pts = np.concatenate([table, box, outside, np.full((10, 3), np.nan)]).astype(np.float32)
     labels = np.repeat(np.array([0, 1, 2, 0], dtype=np.uint8), [3000, 3000, 3000, 10])
     out, lab = preprocess_cloud(pts, labels, CONFIG, rng)
     assert out.shape == (2048, 3) and out.dtype == np.float32
     assert set(np.unique(lab)) == {1}
-    assert (out[:, 2] > CONFIG.table_z).all() and np.isfinite(out).all()
+    assert (out[:, 2] > TABLE_Z).all() and np.isfinite(out).all()
 
 
 def test_upsampling_adds_midpoints_with_neighbour_labels() -> None:

@@ -44,9 +44,7 @@ def test_shipped_checkpoints_carry_their_provenance(model: str) -> None:
 
 def test_shipped_sqpdnet_beats_the_no_motion_baseline_on_the_small_split() -> None:
     tuples = list(iter_split(SPLIT))
-    table_z = float(tuples[0].table_z)
-    models = {"sqpdnet": create_backend("sqpdnet", checkpoint=shipped_checkpoint("sqpdnet"),
-                                        table_z=table_z),
+    models = {"sqpdnet": create_backend("sqpdnet"),
               "static": create_backend("static")}
     report = evaluate_models(models, tuples)["models"]
     assert report["sqpdnet"]["pos_err_cm"] < 0.6 * report["static"]["pos_err_cm"]

@@ -8,7 +8,6 @@ with their lateral offset). They test the mechanics only, not what a model learn
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +77,7 @@ def _net(cls: type, seed: int = 0) -> torch.nn.Module:
 
 def _model(cls: type = SQPDNet, seed: int = 0) -> LearnedDynamics:
     """An untrained model; unit-free normalisation keeps its random outputs at ~0.1 m."""
-    return LearnedDynamics(_net(cls, seed), Normalization.identity(), table_z=TABLE_Z)
+    return LearnedDynamics(_net(cls, seed), Normalization.identity())
 
 
 def _tricky_scene() -> ObjectSet:
@@ -100,7 +99,7 @@ def _tricky_scene() -> ObjectSet:
                       [0.02, 0.04, 0.06], [0.03, 0.03, 0.05], [0.02, 0.02, 0.065],
                       [0.04, 0.04, 0.02]])
     e2 = np.array([0.2, 0.2, 0.2, 0.2, 1.0, 1.0, 1.0])
-    return ObjectSet(poses, sizes, np.full(7, 0.2), e2)
+    return ObjectSet(poses, sizes, np.full(7, 0.2), e2, TABLE_Z)
 
 
 def _rotation_error(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
@@ -287,7 +286,7 @@ def test_permuting_the_other_objects_permutes_the_predictions() -> None:
     objects = _tricky_scene()
     order = np.array([3, 0, 6, 1, 5, 2, 4])
     permuted = ObjectSet(objects.poses[order], objects.sizes[order], objects.e1[order],
-                         objects.e2[order])
+                         objects.e2[order], objects.table_z)
     push = PushBatch(np.array([[0.3, 0.0, TABLE_Z + 0.02], [0.6, 0.1, TABLE_Z + 0.05]]),
                      np.array([0.1, -2.5]))
     model = _model()
@@ -313,7 +312,7 @@ def test_bfloat16_inference_stays_close_to_float32() -> None:
     objects = _tricky_scene()
     push = PushBatch(np.array([[0.3, 0.0, TABLE_Z + 0.02]]), np.array([0.1]))
     net = _net(SQPDNet)
-    fp32, bf16 = (LearnedDynamics(net, Normalization.identity(), table_z=TABLE_Z,
+    fp32, bf16 = (LearnedDynamics(net, Normalization.identity(),
                                   precision=p).predict(objects.poses[None], objects, push)
                   for p in ("float32", "bfloat16"))
     np.testing.assert_allclose(bf16[..., :3, 3], fp32[..., :3, 3], atol=2e-3)
@@ -329,17 +328,17 @@ def test_checkpoint_round_trip_is_weights_only_and_exact(tmp_path: Path) -> None
     rng = np.random.default_rng(4)
     norm = Normalization(*(torch.from_numpy(rng.uniform(0.5, 1.5, d).astype(np.float32))
                            for d in (FEATURE_DIM,) * 4 + (5, 5, 2, 2)))
-    model = LearnedDynamics(model.net, norm, table_z=TABLE_Z)
+    model = LearnedDynamics(model.net, norm)
     path = save_checkpoint(tmp_path / "model.pt", checkpoint_payload(
         model.net, norm, {"command": "test", "seed": 4}))
     raw = torch.load(path, weights_only=True)
     assert raw["model"] == "mlp" and raw["provenance"]["seed"] == 4
-    loaded = load_model(path, table_z=TABLE_Z)
+    loaded = load_model(path)
     objects = _tricky_scene()
     push = PushBatch(np.array([[0.3, 0.0, TABLE_Z + 0.02]]), np.array([0.1]))
     np.testing.assert_array_equal(loaded.predict(objects.poses[None], objects, push),
                                   model.predict(objects.poses[None], objects, push))
-    backend = create_backend("mlp", checkpoint=path, table_z=TABLE_Z)
+    backend = create_backend("mlp", checkpoint=path)
     assert backend.name == "mlp"
     with pytest.raises(ValueError, match="not 'sqpdnet'"):
         create_backend("sqpdnet", checkpoint=path)
@@ -411,8 +410,23 @@ def test_evaluate_model_of_the_static_model_is_the_mean_displacement(splits) -> 
     assert overall["orientation_deg"]["mean"] == pytest.approx(np.degrees(np.abs(turn)).mean())
     assert sorted(metrics["by_num_objects"]) == ["1", "2", "3", "4"]
     assert metrics["by_num_objects"]["3"]["count"] == 3 * 6
-    with pytest.raises(ValueError, match="table_z"):  # a model must match the tuples' table
-        evaluate_model(_model(), [replace(tuples[0], table_z=np.array(0.0))])
+
+
+def test_the_table_height_travels_with_the_scene() -> None:
+    """Raising the table, the objects and the push by dz raises the prediction by dz and changes
+    nothing else: heights are measured from the scene's own ``table_z``."""
+    model, objects = _model(), _tricky_scene()
+    push = PushBatch(np.array([[0.3, 0.0, TABLE_Z + 0.02]]), np.array([0.1]))
+    dz = np.eye(4)
+    dz[2, 3] = 0.31
+    raised = ObjectSet(dz @ objects.poses, objects.sizes, objects.e1, objects.e2,
+                       objects.table_z + 0.31)
+    low = model.predict(objects.poses[None], objects, push)
+    high = model.predict(raised.poses[None], raised,
+                         PushBatch(push.start + [0.0, 0.0, 0.31], push.yaw))
+    np.testing.assert_allclose(high, dz @ low, atol=1e-9)
+    lowered_table = ObjectSet(objects.poses, objects.sizes, objects.e1, objects.e2, 0.0)
+    assert not np.allclose(model.predict(objects.poses[None], lowered_table, push), low)
 
 
 def test_dataset_labels_and_augmentation(splits) -> None:
@@ -487,7 +501,7 @@ def test_training_reduces_the_loss_and_resumes_exactly(splits, tmp_path: Path) -
         train(TrainConfig(epochs=5, lr=1e-3, seed=3), splits["train"], splits["val"],
               tmp_path / "resumed", progress=False)
 
-    model = load_model(run / BEST_CHECKPOINT, table_z=TABLE_Z, expected_kind="sqpdnet")
+    model = load_model(run / BEST_CHECKPOINT, expected_kind="sqpdnet")
     metrics = evaluate_model(model, list(iter_split(splits["val"])))
     static = evaluate_model(StaticModel(), list(iter_split(splits["val"])))
     assert metrics["overall"]["count"] == static["overall"]["count"]

@@ -21,7 +21,10 @@ setup(
     entry_points={
         "console_scripts": [
             "dynamics_server = sqpd_ros.dynamics_server:main",
-            "sim_bridge = sim_bridge.bridge_node:main",
+            "sim_bridge = sqpd_ros.sim_bridge_node:main",
+        ],
+        "sqpd.commands": [
+            "bench = sqpd_ros.commands:register_bench",
         ],
     },
 )

@@ -1,6 +1,6 @@
 """The paper's object library (appendix D.1): 9 known + 9 unknown boxes and cylinders.
 
-Sizes are the realised sizes of the authors' generator (reference facts §3.2), in cm on a 2 mm
+Sizes are the realised sizes of the authors' generator, in cm on a 2 mm
 grid, converted here to metres. Boxes are (x, y, z) full extents, cylinders (radius, height).
 Masses come from real densities: box 737 kg/m³ (pine-like wood), cylinder 585 kg/m³.
 """
@@ -20,7 +20,7 @@ class ShapeClass(IntEnum):
     CYLINDER = 1
 
 
-# Superquadric exponents of the ground-truth primitives (reference facts §1.1).
+# Superquadric exponents of the ground-truth primitives.
 BOX_EXPONENTS = (0.2, 0.2)
 CYLINDER_EXPONENTS = (0.2, 1.0)
 DENSITY = {ShapeClass.BOX: 737.0, ShapeClass.CYLINDER: 585.0}  # kg/m³

@@ -28,7 +28,6 @@ Metrics follow :func:`~sqpd_core.dynamics.training.evaluate_model`: position err
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -114,13 +113,10 @@ def transform_tuple(item: PushTuple, C: NDArray[np.float64], theta: float) -> Pu
     )
 
 
-def _as_model(model: DynamicsModel | PushDynamicsNet, table_z: float) -> DynamicsModel:
+def _as_model(model: DynamicsModel | PushDynamicsNet) -> DynamicsModel:
     """A bare network behind the DynamicsModel protocol (identity normalisation)."""
     if isinstance(model, PushDynamicsNet):
-        return LearnedDynamics(model, Normalization.identity(), table_z=table_z)
-    model_table_z = getattr(model, "table_z", None)
-    if model_table_z is not None and not math.isclose(model_table_z, table_z, abs_tol=1e-6):
-        raise ValueError(f"tuple table_z {table_z} differs from the model's {model_table_z}")
+        return LearnedDynamics(model, Normalization.identity())
     return model
 
 
@@ -177,7 +173,7 @@ def numerical_equivariance(
     base_motion = 0.0
     name = ""
     for item in tuples:
-        backend = _as_model(model, float(item.table_z))
+        backend = _as_model(model)
         name = backend.name
         C, theta = random_planar_transforms(num_transforms, rng, max_translation)
         before = item.poses_before
@@ -185,8 +181,7 @@ def numerical_equivariance(
         moved_start = np.einsum("tij,j->ti", C[:, :3, :3], item.push_start) + C[:, :3, 3]
         starts = np.concatenate([item.push_start[None], moved_start])  # (1 + T, 3)
         push = PushBatch(starts.astype(np.float64), float(item.push_yaw) + np.r_[0.0, theta])
-        predicted = backend.predict(poses, ObjectSet(before, item.sizes, item.e1, item.e2),
-                                    push)
+        predicted = backend.predict(poses, ObjectSet.before_push(item), push)
         base, moved = predicted[0], predicted[1:]
         expected = C[:, None] @ base[None]  # (T, N, 4, 4)
         position.append(np.linalg.norm(moved[..., :3, 3] - expected[..., :3, 3], axis=-1))
@@ -249,7 +244,7 @@ def fit_single_tuple(
         optimizer.step()
     final = dict(zip(("loss", "position_m2", "orientation"),
                      (float(x.detach()) for x in losses), strict=True))
-    return LearnedDynamics(net, normalization, table_z=float(item.table_z)), final
+    return LearnedDynamics(net, normalization), final
 
 
 def _push_errors(
@@ -265,8 +260,7 @@ def _push_errors(
     after = np.stack([t.poses_after for t in tuples])
     push = PushBatch(np.stack([t.push_start for t in tuples]).astype(np.float64),
                      np.array([float(t.push_yaw) for t in tuples]))
-    predicted = model.predict(before, ObjectSet(first.poses_before, first.sizes, first.e1,
-                                                first.e2), push)
+    predicted = model.predict(before, ObjectSet.before_push(first), push)
     dxy_gt = after[..., :2, 3] - before[..., :2, 3]
     dxy_pred = predicted[..., :2, 3] - before[..., :2, 3]
     yaw_before = _planar_yaw(before)

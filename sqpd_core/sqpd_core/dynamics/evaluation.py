@@ -1,4 +1,7 @@
-"""Comparing dynamics backends on the same tuples (ARCHITECTURE §7) and plotting predictions."""
+"""Comparing dynamics backends on the same tuples, and plotting predictions.
+
+The metrics are defined in docs/ARCHITECTURE.md, "Metrics".
+"""
 
 from __future__ import annotations
 
@@ -64,7 +67,7 @@ def plot_predictions(models: Mapping[str, DynamicsModel], tuples: Sequence[PushT
     colours = dict(zip(models, plt.get_cmap("tab10").colors, strict=False))
     fig, axes = plt.subplots(1, len(chosen), figsize=(4 * len(chosen), 4.4), squeeze=False)
     for ax, t in zip(axes[0], chosen, strict=True):
-        objects = ObjectSet(t.poses_before, t.sizes, t.e1, t.e2)
+        objects = ObjectSet.before_push(t)
         push = PushBatch(t.push_start[None].astype(np.float64), np.array([float(t.push_yaw)]))
         for i in range(t.num_objects):
             _outline(ax, t.poses_before[i], t.sizes[i], color="0.7", lw=1)

@@ -1,6 +1,6 @@
 """Input features, labels and pose composition of the learned push dynamics models.
 
-SQPD-Net (appendix C.2; reference facts §1.1–1.5) sees each *ego* object ``i`` of a scene through
+SQPD-Net (appendix C.2) sees each *ego* object ``i`` of a scene through
 its planar frame ``C_i`` (``T_i = C_i U_i``, appendix B.1, ``C_i`` on the table plane):
 
 * action (5): ``C_i^-1 p`` (3, its z = push height above the table top) and ``(cos, sin)`` of
@@ -19,16 +19,16 @@ Feature column layout (float32), for object ``j`` seen from ego ``i``:
 * ``[1:4]`` position (m): ``C_i^-1 t_j`` (object frame) or ``(x, y, z - table_z)`` (world);
 * ``[4:10]`` rotation as its first two columns (body x and y axes, 6-D): continuous and
   unambiguous (Zhou et al., CVPR 2019) — unlike a quaternion, whose sign flips between ``q`` and
-  ``-q`` made the reference code see different inputs for the same pose (facts §7.1);
+  ``-q`` made the authors' code see different inputs for the same pose;
 * ``[10:13]`` half-extents a1 a2 a3 (m) along the *aligned* body axes;
 * ``[13:15]`` exponents e1, e2.
 
 Shape alignment (appendix C.2) canonicalises the body frame of each symmetric primitive before
-encoding; it is decided on the **shape class** (:func:`shape_class_from_exponents`), not on
-``|e1 - e2|`` of a noisy fit (facts §1.2 [FRAGILE]), and the permuted half-extents always travel
-with the re-labelled pose (:class:`AlignedShapes`). Predictions are mapped back to the caller's
-original body frames (:meth:`AlignedShapes.restore`), so returned poses stay paired with the
-caller's sizes (facts §7.2).
+encoding; it is decided on the **shape class** (:func:`shape_class_from_exponents`), not on ``|e1
+- e2|`` of a noisy fit (which flips it), and the permuted half-extents always travel with the
+re-labelled pose (:class:`AlignedShapes`). Predictions are mapped back to the caller's original
+body frames (:meth:`AlignedShapes.restore`), so returned poses stay paired with the caller's
+sizes.
 
 Geometry is float64 numpy (poses from :mod:`sqpd_core.geometry`); only the network inputs are
 converted to float32 torch tensors, after every frame change, so the invariance is exact to the

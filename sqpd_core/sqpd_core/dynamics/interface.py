@@ -7,6 +7,8 @@ from typing import Protocol
 
 import numpy as np
 
+from sqpd_core.data.dataset import PushTuple
+
 
 @dataclass(frozen=True)
 class ObjectSet:
@@ -17,12 +19,16 @@ class ObjectSet:
         sizes: (N, 3) float64, half-extents a1 a2 a3 [m], each > 0.
         e1: (N,) float64, north-south shape exponents, in [0.2, 1.7].
         e2: (N,) float64, east-west shape exponents, in [0.2, 1.7].
+        table_z: height of the table top the objects rest on, base frame [m]. It travels with
+            the scene to every backend: heights fed to the learned models are measured from it,
+            and the physics baseline builds its table there.
     """
 
     poses: np.ndarray
     sizes: np.ndarray
     e1: np.ndarray
     e2: np.ndarray
+    table_z: float
 
     def __post_init__(self) -> None:
         n = self.poses.shape[0] if self.poses.ndim == 3 else -1
@@ -33,6 +39,13 @@ class ObjectSet:
         for name in ("e1", "e2"):
             if getattr(self, name).shape != (n,):
                 raise ValueError(f"{name}: expected ({n},), got {getattr(self, name).shape}")
+        if not np.isfinite(self.table_z):
+            raise ValueError(f"table_z: expected a finite height [m], got {self.table_z}")
+
+    @classmethod
+    def before_push(cls, item: PushTuple) -> ObjectSet:
+        """The scene of a push tuple before its push (its shapes, poses and table height)."""
+        return cls(item.poses_before, item.sizes, item.e1, item.e2, float(item.table_z))
 
     @property
     def num_objects(self) -> int:

@@ -1,4 +1,9 @@
-"""Dynamics backends by name: the one place that maps a `backend` parameter to a model."""
+"""Dynamics backends by name: the one place that maps a `backend` parameter to a model.
+
+It also owns the knowledge of which backends are learned (they take a checkpoint, a precision
+and a thread count) and where their shipped checkpoints are: ``create_backend("sqpdnet")`` with
+no checkpoint loads the one shipped in ``sqpd_core/assets``.
+"""
 
 from __future__ import annotations
 
@@ -7,27 +12,32 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
+from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_core.dynamics.interface import DynamicsModel
 from sqpd_core.dynamics.static import StaticModel
 
+#: Backends that are trained networks: they accept ``checkpoint``, ``precision``, ``num_threads``.
+LEARNED_BACKENDS = ("sqpdnet", "mlp")
+
 
 def _learned(kind: str) -> Callable[..., DynamicsModel]:
-    """Factory of a learned backend: ``(checkpoint, table_z=0.0, precision='float32',
-    num_threads=None)`` -> the model in that checkpoint, which must be of ``kind``."""
+    """Factory of a learned backend: ``(checkpoint=None, precision='float32',
+    num_threads=None)`` -> the model in that checkpoint (None or '' = the shipped one), which
+    must be of ``kind``."""
 
-    def factory(checkpoint: str | Path, **options: Any) -> DynamicsModel:
+    def factory(checkpoint: str | Path | None = None, **options: Any) -> DynamicsModel:
         # Imported here so that the torch-free backends do not pay for importing torch.
         from sqpd_core.dynamics.sqpdnet import load_model
 
-        return load_model(checkpoint, expected_kind=kind, **options)
+        path = Path(checkpoint) if checkpoint else shipped_checkpoint(kind)
+        return load_model(path, expected_kind=kind, **options)
 
     return factory
 
 
 _BUILTIN: dict[str, Callable[..., DynamicsModel]] = {
     "static": StaticModel,
-    "sqpdnet": _learned("sqpdnet"),
-    "mlp": _learned("mlp"),
+    **{kind: _learned(kind) for kind in LEARNED_BACKENDS},
 }
 #: Backends other packages contribute (sim_bridge's ``pybullet``), loaded only when asked for.
 PLUGIN_GROUP = "sqpd.dynamics_backends"
@@ -42,8 +52,17 @@ def available_backends() -> list[str]:
     return sorted(set(_BUILTIN) | set(_plugins()))
 
 
+def is_learned(name: str) -> bool:
+    """Whether backend ``name`` is a trained network (takes checkpoint/precision/threads)."""
+    return name in LEARNED_BACKENDS
+
+
 def create_backend(name: str, **options: Any) -> DynamicsModel:
-    """Build the backend called ``name`` with its keyword ``options`` (e.g. a checkpoint path)."""
+    """Build the backend called ``name`` with its keyword ``options``.
+
+    Learned backends take ``checkpoint`` (None or '' = shipped), ``precision`` and
+    ``num_threads``; the others take none of these, and passing them is an error.
+    """
     plugins = _plugins()
     try:
         factory = _BUILTIN[name] if name in _BUILTIN else plugins[name].load()

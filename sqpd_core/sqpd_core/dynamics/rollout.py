@@ -69,6 +69,7 @@ def parse_request(
     horizon: int,
     actions: np.ndarray,
     *,
+    table_z: float,
     max_objects: int,
     max_rows: int,
 ) -> PredictRequest:
@@ -82,6 +83,7 @@ def parse_request(
         action_frame: 0 = ABSOLUTE, 1 = OBJECT_RELATIVE.
         horizon: H >= 1 pushes per sequence; 0 means 1.
         actions: (K*H*4,) float64, flat action rows.
+        table_z: table top height of the scene, base frame [m] (the server's cell geometry).
         max_objects: largest N accepted.
         max_rows: largest K*H accepted (bounds memory and compute per call).
 
@@ -152,7 +154,7 @@ def parse_request(
             )
     poses = pose_from_pos_quat(positions, quaternions / norms[:, None])
     objects = ObjectSet(poses=poses, sizes=sizes.astype(np.float64), e1=e1.astype(np.float64),
-                        e2=e2.astype(np.float64))
+                        e2=e2.astype(np.float64), table_z=float(table_z))
     return PredictRequest(objects=objects, actions=table, frame=frame)
 
 
@@ -182,7 +184,7 @@ def resolve_pushes(
     return PushBatch(start=start, yaw=yaw.copy())
 
 
-def rollout(model: DynamicsModel, request: PredictRequest, table_z: float) -> np.ndarray:
+def rollout(model: DynamicsModel, request: PredictRequest) -> np.ndarray:
     """Apply every action sequence of ``request`` to its initial scene with ``model``.
 
     All K sequences advance together: one ``model.predict`` call per step, batched over K.
@@ -194,7 +196,8 @@ def rollout(model: DynamicsModel, request: PredictRequest, table_z: float) -> np
     poses = np.broadcast_to(request.objects.poses, (k, *request.objects.poses.shape)).copy()
     out = np.empty((k, h, *request.objects.poses.shape))
     for step in range(h):
-        push = resolve_pushes(request.actions[:, step], request.frame, poses, table_z)
+        push = resolve_pushes(request.actions[:, step], request.frame, poses,
+                              request.objects.table_z)
         poses = model.predict(poses, request.objects, push)
         out[:, step] = poses
     return out

@@ -1,6 +1,6 @@
 """SQPD-Net, its non-equivariant baseline, and the DynamicsModel backend that runs either.
 
-Network (appendix C.2, layer sizes of the reference checkpoint, facts §1.4); every MLP has
+Network (appendix C.2, layer sizes of the authors' checkpoint); every MLP has
 LeakyReLU(0.2) *between* its Linear layers and none after the last:
 
 * action encoder 5 -> 64 -> 128 -> 256;
@@ -332,7 +332,6 @@ class LearnedDynamics:
         net: PushDynamicsNet,
         normalization: Normalization,
         *,
-        table_z: float = 0.0,
         precision: str = "float32",
         provenance: Mapping[str, Any] | None = None,
     ) -> None:
@@ -340,8 +339,6 @@ class LearnedDynamics:
         Args:
             net: the network (moved to the CPU, switched to eval mode).
             normalization: its training-split statistics.
-            table_z: table top height in the base frame (m); heights fed to the network are
-                measured from it, so it must match the table of the scenes predicted.
             precision: inference precision, one of :data:`PRECISIONS`.
             provenance: where the weights came from (checkpoint metadata), for reports.
         """
@@ -349,7 +346,6 @@ class LearnedDynamics:
             raise ValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
         self.net = net.cpu().eval()
         self.normalization = normalization.to("cpu")
-        self.table_z = float(table_z)
         self.precision = precision
         self.provenance = dict(provenance or {})
         self.name = net.kind
@@ -380,7 +376,7 @@ class LearnedDynamics:
             np.broadcast_to(shape_class, (k, n)),
             push.start,
             push.yaw,
-            self.table_z,
+            objects.table_z,
             frame=self.net.frame,
         )
         motion = predict_scene_motion(self.net, self.normalization, features,
@@ -416,7 +412,6 @@ def save_checkpoint(path: Path, payload: Mapping[str, Any]) -> Path:
 def load_model(
     path: str | Path,
     *,
-    table_z: float = 0.0,
     precision: str = "float32",
     num_threads: int | None = None,
     expected_kind: str | None = None,
@@ -425,7 +420,6 @@ def load_model(
 
     Args:
         path: checkpoint file (``best.pt`` / ``last.pt`` of a training run).
-        table_z: table top height of the scenes to predict, base frame (m).
         precision: inference precision, one of :data:`PRECISIONS`.
         num_threads: if given, ``torch.set_num_threads`` (process-wide) for inference.
         expected_kind: if given, the model kind the caller asked for ('sqpdnet' / 'mlp').
@@ -445,5 +439,5 @@ def load_model(
         torch.set_num_threads(int(num_threads))
     net = build_net(data["model"], NetConfig.from_dict(data["net_config"]))
     net.load_state_dict(data["state_dict"])
-    return LearnedDynamics(net, Normalization.from_dict(data["normalization"]), table_z=table_z,
+    return LearnedDynamics(net, Normalization.from_dict(data["normalization"]),
                            precision=precision, provenance=data.get("provenance"))

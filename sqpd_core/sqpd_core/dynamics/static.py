@@ -8,7 +8,7 @@ from sqpd_core.dynamics.interface import ObjectSet, PushBatch
 
 
 class StaticModel:
-    """Predicts that no object moves. The floor any learned model must beat (ARCHITECTURE §7)."""
+    """Predicts that no object moves: the floor any learned model must beat."""
 
     name = "static"
 

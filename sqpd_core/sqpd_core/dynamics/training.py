@@ -1,6 +1,6 @@
 """Training and evaluation of the learned push dynamics models (SQPD-Net and the MLP baseline).
 
-Loss (appendix eq. 11, facts §1.6), per ego sample, averaged over the batch::
+Loss (appendix C.2, eq. 11), per ego sample, averaged over the batch::
 
     |dxy_gt - dxy_pred|^2  [m^2]  +  w * d(dtheta_gt, dtheta_pred),   w = 0.1
 
@@ -9,17 +9,17 @@ default) or ``(1 - cos)^2`` (``'squared_cosine'``, what the reference code train
 vanishes like ``dtheta^3`` near the optimum, which is why it is not the default). The cosine is
 computed as ``1 - <(cos, sin)_gt, (cos, sin)_pred>``, without an ``atan2``.
 
-Fixes over the reference training loop (facts §1.6, §1.7, §7.7): the validation loss is a fresh
-mean at every evaluation (never a running average over evaluations), the noise augmentation is
-applied to the training split only, and gradient clipping (if configured) runs after
-``backward()``. Validation runs once per epoch; ``best.pt`` is the epoch with the lowest
-validation loss and ``last.pt`` (weights + optimiser + RNG state) is rewritten after every
-epoch, so an interrupted run resumes exactly where it stopped.
+Fixes over the authors' training loop: the validation loss is a fresh mean at every evaluation
+(never a running average over evaluations), the noise augmentation is applied to the training
+split only, and gradient clipping (if configured) runs after ``backward()``. Validation runs once
+per epoch; ``best.pt`` is the epoch with the lowest validation loss and ``last.pt`` (weights +
+optimiser + RNG state) is rewritten after every epoch, so an interrupted run resumes exactly where
+it stopped.
 
-Metrics (ARCHITECTURE §7): per object, moved or not, position error ``|dxy_pred - dxy_gt|`` [cm]
-of the superquadric origin in the base frame and orientation error ``|wrap(dtheta_pred -
-dtheta_gt)|`` [deg] of the planar yaw (the yaw of ``C`` in ``T = C U``), mean and std, overall and
-by object count.
+Metrics (docs/ARCHITECTURE.md, "Metrics"): per object, moved or not, position error ``|dxy_pred -
+dxy_gt|`` [cm] of the superquadric origin in the base frame and orientation error
+``|wrap(dtheta_pred - dtheta_gt)|`` [deg] of the planar yaw (the yaw of ``C`` in ``T = C U``),
+mean and std, overall and by object count.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ class TrainConfig:
         orientation_loss: 'cosine' = 1 - cos(dtheta error) (appendix eq. 11) or
             'squared_cosine' = (1 - cos)^2 (the reference code).
         noise_std: sigma of the multiplicative N(1, sigma) noise on the non-ego poses and on
-            every shape parameter (training split only; facts §1.7); 0 disables it.
+            every shape parameter (training split only); 0 disables it.
         grad_clip_norm: max global L2 norm of the gradient, clipped after backward; None = off.
         seed: seeds the initialisation, the shuffling and the noise.
         device: torch device for training ('cpu'; 'cuda' where available).
@@ -153,7 +153,7 @@ class TrainConfig:
 
 
 def augment(features: SceneFeatures, noise_std: float, generator: torch.Generator) -> SceneFeatures:
-    """Multiplicative N(1, noise_std) noise (facts §1.7), drawn per ego sample.
+    """Multiplicative N(1, noise_std) noise (as the authors' training), drawn per ego sample.
 
     Perturbs the pose entries (position, rotation) of every non-ego column and the shape entries
     (half-extents, exponents) of every column, the ego's own included (so the ego encoding,
@@ -544,7 +544,7 @@ def _summary(position_cm: np.ndarray, orientation_deg: np.ndarray) -> dict[str, 
 def evaluate_model(
     model: DynamicsModel, tuples: Iterable[PushTuple], *, progress: bool = False
 ) -> dict[str, Any]:
-    """Dynamics errors of any backend on push tuples (ARCHITECTURE §7).
+    """Dynamics errors of any backend on push tuples (docs/ARCHITECTURE.md, Metrics).
 
     Every object counts, moved or not. Position error = ``|dxy_pred - dxy_gt|`` (cm) of the
     object origin in the base frame; orientation error = ``|wrap(dtheta_pred - dtheta_gt)|``
@@ -561,14 +561,9 @@ def evaluate_model(
     """
     position: dict[int, list[np.ndarray]] = {}
     orientation: dict[int, list[np.ndarray]] = {}
-    model_table_z = getattr(model, "table_z", None)
     for t in tqdm(tuples, desc=f"evaluate {model.name}", disable=not progress, leave=False):
-        if model_table_z is not None and not math.isclose(model_table_z, float(t.table_z),
-                                                          abs_tol=1e-6):
-            raise ValueError(f"tuple {int(t.sequence)}/{int(t.step)}: table_z {float(t.table_z)} "
-                             f"differs from the model's {model_table_z}")
         before, after = t.poses_before, t.poses_after
-        objects = ObjectSet(before, t.sizes, t.e1, t.e2)
+        objects = ObjectSet.before_push(t)
         push = PushBatch(t.push_start[None].astype(np.float64), np.array([float(t.push_yaw)]))
         predicted = model.predict(before[None], objects, push)[0]
         dxy_gt = after[:, :2, 3] - before[:, :2, 3]

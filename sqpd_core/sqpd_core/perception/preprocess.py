@@ -1,32 +1,28 @@
 """Point-cloud preprocessing: camera cloud -> workspace crop -> table removal -> 2048 points.
 
-Follows appendix C.1 and reference facts §2.4: crop to the workspace box, remove the table by a
+Follows appendix C.1: crop to the workspace box, remove the table by a
 height threshold above the (known, calibrated) table plane, then resample to a fixed size.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+from sqpd_core.cell import CellGeometry
 
 
 @dataclass(frozen=True)
 class PreprocessConfig:
     """Workspace crop and resampling, base frame."""
 
-    workspace_center: tuple[float, float] = (0.405, 0.0)  # xy centre of the workspace [m]
-    workspace_size: tuple[float, float] = (0.512, 0.512)  # xy extent of the workspace [m]
-    workspace_height: float = 0.192  # points above table_z + this are cropped [m]
-    table_z: float = 0.243  # table top height [m]; calibrate on the real cell
+    geometry: CellGeometry = field(default_factory=CellGeometry)  # table height, workspace box
     table_margin: float = 0.002  # points below table_z + this count as table [m]
     num_points: int = 2048  # output size (appendix C.1)
 
     def __post_init__(self) -> None:
-        if min(self.workspace_size) <= 0 or self.workspace_height <= 0:
-            raise ValueError(f"workspace size/height must be > 0, got {self.workspace_size}, "
-                             f"{self.workspace_height}")
         if self.table_margin < 0:
             raise ValueError(f"table_margin must be >= 0 [m], got {self.table_margin}")
         if self.num_points < 1:
@@ -39,12 +35,13 @@ def workspace_mask(points: np.ndarray, config: PreprocessConfig) -> np.ndarray:
     Args:
         points: (M, 3) float, base frame [m].
     """
-    half = np.asarray(config.workspace_size) / 2
-    centre = np.asarray(config.workspace_center)
+    cell = config.geometry
+    half = np.asarray(cell.workspace_size) / 2
+    centre = np.asarray(cell.workspace_center)
     with np.errstate(invalid="ignore"):
         inside_xy = (np.abs(points[:, :2] - centre) <= half).all(axis=1)
-        above = points[:, 2] >= config.table_z + config.table_margin
-        below = points[:, 2] <= config.table_z + config.workspace_height
+        above = points[:, 2] >= cell.table_z + config.table_margin
+        below = points[:, 2] <= cell.table_z + cell.workspace_height
     return inside_xy & above & below & np.isfinite(points).all(axis=1)
 
 

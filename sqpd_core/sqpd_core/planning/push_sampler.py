@@ -5,7 +5,7 @@ directions θ = d·2π/8. Its start point is on the push line behind the object,
 standoffs, and at one of 5 heights spaced by workspace_height / 4 that lie below the object's
 top. That gives at most 8 × 5 × 4 = 160 candidates per object.
 
-Project choices (the reference code's numbers are in reference facts §3.5):
+Project choices (where they differ from the authors' code, it is said):
 - Heights are push-point heights above the table: ``tip_clearance + i · 0.048`` m, i = 0..4
   (0 to 19.2 cm with the default clearance 0, as in the paper; the push primitive keeps the
   fingers clear of the table at height 0), kept when below the object's top minus ``top_margin``.
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sqpd_core.cell import CellGeometry
 from sqpd_core.data.objects import ShapeClass
 
 
@@ -36,7 +37,7 @@ class PushSamplerConfig:
     num_standoffs: int = 4  # start points on the push line
     finger_clearance: float = 0.015  # gap between footprint and fingertip at the first standoff [m]
     standoff_step: float = 0.02  # spacing of the standoffs [m]
-    push_distance: float = 0.10  # push length [m]
+    push_distance: float = CellGeometry.push_distance  # push length [m]
 
     def __post_init__(self) -> None:
         for name in ("num_directions", "num_heights", "num_standoffs"):

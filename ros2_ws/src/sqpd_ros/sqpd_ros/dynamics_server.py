@@ -12,6 +12,7 @@ from functools import partial
 import numpy as np
 from rclpy.node import Node
 
+from sqpd_core.cell import CellGeometry
 from sqpd_core.dynamics import (
     RequestError,
     available_backends,
@@ -20,12 +21,10 @@ from sqpd_core.dynamics import (
     parse_request,
     rollout,
 )
-from sqpd_core.dynamics.checkpoints import shipped_checkpoint
+from sqpd_core.dynamics.registry import is_learned
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays
 from sqpd_ros.runner import declare, run_node
-
-LEARNED = ("sqpdnet", "mlp")
 
 
 class DynamicsServer(Node):
@@ -39,16 +38,15 @@ class DynamicsServer(Node):
         precision = param("precision", "float32", "inference precision: float32 | bfloat16")
         threads = int(param("num_threads", 1, "torch threads (1 keeps the node from stalling "
                                                "other processes on a small CPU)"))
-        self._table_z = float(param("table_z", 0.243, "table top height, base frame [m]"))
+        self._table_z = float(param("table_z", CellGeometry.table_z,
+                                    "table top height, base frame [m]"))
         self._max_objects = int(param("max_objects", 16, "largest scene accepted (N)"))
         self._max_rows = int(param("max_action_rows", 20000, "largest K*H accepted per request"))
-        options = {}
-        if backend in LEARNED:
-            options = {"checkpoint": checkpoint or shipped_checkpoint(backend),
-                       "table_z": self._table_z, "precision": precision, "num_threads": threads}
+        options = ({"checkpoint": checkpoint, "precision": precision, "num_threads": threads}
+                   if is_learned(backend) else {})
         self._model = create_backend(backend, **options)
         self._service = self.create_service(PredictPush, "/sqpd/predict_push", self._on_predict)
-        source = f" from {options['checkpoint']}" if options else ""
+        source = f" from {checkpoint or 'the shipped checkpoint'}" if options else ""
         self.get_logger().info(f"serving /sqpd/predict_push with backend '{backend}'{source}")
 
     def _on_predict(self, request: PredictPush.Request, response: PredictPush.Response):
@@ -58,10 +56,10 @@ class DynamicsServer(Node):
             parsed = parse_request(
                 arrays["positions"], arrays["quaternions"], arrays["sizes"], arrays["e1"],
                 arrays["e2"], request.action_frame, request.horizon,
-                np.asarray(request.actions, dtype=np.float64),
+                np.asarray(request.actions, dtype=np.float64), table_z=self._table_z,
                 max_objects=self._max_objects, max_rows=self._max_rows,
             )
-            poses = rollout(self._model, parsed, self._table_z)
+            poses = rollout(self._model, parsed)
         except RequestError as err:
             response.success, response.message = False, str(err)
             self.get_logger().warn(f"rejected PredictPush: {err}")

@@ -1,4 +1,6 @@
-"""sim_bridge node: the simulated cell behind the real drivers' topics (ARCHITECTURE §2–3).
+"""sim_bridge node: the simulated cell behind the real drivers' topics.
+
+See docs/ARCHITECTURE.md, "Node graph" and "Hardware contract".
 
 Publishes what franka_ros2 + azure_kinect_ros_driver publish and subscribes what they subscribe:
 ``/points2`` (organized xyz PointCloud2 in ``depth_camera_link``, NaN for invalid pixels) and
@@ -27,9 +29,9 @@ from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
-from sim_bridge.config import CameraConfig, CellConfig
-from sim_bridge.robot import InvalidTrajectory, RobotConfig
-from sim_bridge.world import SimWorld
+from sim_bridge.cell.config import CameraConfig, CellConfig
+from sim_bridge.cell.robot import InvalidTrajectory, RobotConfig
+from sim_bridge.cell.world import SimWorld
 from sqpd_core import pointcloud2 as pc2
 from sqpd_core.geometry import pose_to_pos_quat
 from sqpd_interfaces.action import MoveGripper

@@ -8,7 +8,7 @@ sequence of calls determine every result bit for bit.
 
 Frames and units: SI (m, rad, s, kg). The world frame is the robot base frame (z up); every
 pose is a (4, 4) float64 rigid transform in it. The camera frame is ``depth_camera_link``
-(optical: x right, y down, z forward); see :mod:`sim_bridge.camera`.
+(optical: x right, y down, z forward); see :mod:`sim_bridge.cell.camera`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import pybullet_data
 from numpy.typing import ArrayLike, NDArray
 from pybullet_utils.bullet_client import BulletClient
 
-from sim_bridge.camera import (
+from sim_bridge.cell.camera import (
     CameraFrame,
     add_depth_noise,
     add_point_noise,
@@ -31,8 +31,8 @@ from sim_bridge.camera import (
     opengl_projection_matrix,
     opengl_view_matrix,
 )
-from sim_bridge.config import CameraConfig, CellConfig
-from sim_bridge.robot import PandaRobot
+from sim_bridge.cell.config import CameraConfig, CellConfig
+from sim_bridge.cell.robot import PandaRobot
 from sqpd_core.data.objects import ObjectSpec, ShapeClass, object_library
 from sqpd_core.geometry.transforms import make_pose, matrix_to_quat, pose_from_pos_quat, rot_z
 
@@ -275,7 +275,7 @@ class SimWorld:
     ) -> bool:
         """Drop random library objects on the table until a scene passes the acceptance rules.
 
-        One try (reference facts §3.2): move the arm to ``capture_joints``; pick
+        One try (the authors' data generation): move the arm to ``capture_joints``; pick
         ``num_objects`` distinct specs from the set; give each box a random cyclic permutation
         of its axes (any face can be the bottom; the spec is kept and the permutation is part
         of the pose, so body x or y may point up) and each object a random yaw (cylinders stay
@@ -355,7 +355,7 @@ class SimWorld:
             rng: random source for the noise, or None for none.
 
         Returns:
-            The capture; see :class:`~sim_bridge.camera.CameraFrame`.
+            The capture; see :class:`~sim_bridge.cell.camera.CameraFrame`.
         """
         pose = np.asarray(camera_pose, dtype=np.float64)
         zbuffer, seg = self._render(pose)
@@ -412,7 +412,7 @@ class SimWorld:
                            rng: np.random.Generator) -> FloatArray | None:
         """(N, 4, 4) release poses for ``specs``, or None if the centres could not be spaced."""
         cfg = self._config
-        center = np.asarray(cfg.workspace_center)
+        center = np.asarray(cfg.geometry.workspace_center)
         half = cfg.placement_square / 2.0
         poses = np.empty((len(specs), 4, 4))
         centres: list[FloatArray] = []
@@ -434,7 +434,7 @@ class SimWorld:
             else:
                 return None
             centres.append(xy)
-            z = cfg.table_top_z + height / 2.0 + cfg.drop_clearance
+            z = cfg.geometry.table_z + height / 2.0 + cfg.drop_clearance
             poses[i] = make_pose(R, [xy[0], xy[1], z])
         return poses
 
@@ -465,7 +465,7 @@ class SimWorld:
             low, high = _world_extent(spec, pose)
             if np.any(low[:2] < bounds[:2, 0]) or np.any(high[:2] > bounds[:2, 1]):
                 return False
-            if abs(low[2] - cfg.table_top_z) > cfg.max_bottom_gap:
+            if abs(low[2] - cfg.geometry.table_z) > cfg.max_bottom_gap:
                 return False
             if _tilt(spec, pose[:3, :3]) > cfg.max_tilt:
                 return False

@@ -32,9 +32,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from sim_bridge.config import CameraConfig, CellConfig
+from sim_bridge.cell.config import CameraConfig, CellConfig
+from sim_bridge.cell.world import SimWorld
 from sim_bridge.push import PushConfig, execute_push, push_tool_pose
-from sim_bridge.world import SimWorld
 from sqpd_core.data.dataset import PushTuple, save_tuple
 from sqpd_core.data.objects import OBJECT_SETS
 from sqpd_core.geometry import transform_points
@@ -133,9 +133,7 @@ def simulate_sequence(config: GenerateConfig, sequence: int) -> list[PushTuple]:
     num_objects = config.counts[sequence % len(config.counts)]
     cell, camera, push_config = CellConfig(), CameraConfig(), GENERATION_PUSH
     sampler = PushSamplerConfig(push_distance=push_config.distance)
-    preprocess = PreprocessConfig(
-        workspace_center=tuple(cell.workspace_center), workspace_size=tuple(cell.workspace_size),
-        workspace_height=cell.workspace_height, table_z=cell.table_top_z)
+    preprocess = PreprocessConfig(geometry=cell.geometry)
     out: list[PushTuple] = []
     with SimWorld(cell, camera) as world:
         if not world.random_drop(config.object_set, num_objects, rng):
@@ -151,7 +149,7 @@ def simulate_sequence(config: GenerateConfig, sequence: int) -> list[PushTuple]:
             else:
                 cloud, labels = np.zeros((0, 3), np.float32), np.zeros(0, np.uint8)
             before = world.object_poses()
-            candidates = push_candidates(before, sizes, shape_class, cell.table_top_z, sampler)
+            candidates = push_candidates(before, sizes, shape_class, cell.geometry.table_z, sampler)
             pushed = None
             for _ in range(config.max_tries):
                 index = sample_push(candidates, rng)
@@ -179,7 +177,7 @@ def simulate_sequence(config: GenerateConfig, sequence: int) -> list[PushTuple]:
                 poses_before=before, poses_after=world.object_poses(),
                 push_start=candidates.start[pushed], push_yaw=np.float64(candidates.yaw[pushed]),
                 push_distance=np.float64(sampler.push_distance),
-                table_z=np.float64(cell.table_top_z), cloud=cloud, cloud_labels=labels,
+                table_z=np.float64(cell.geometry.table_z), cloud=cloud, cloud_labels=labels,
                 seed=np.int64(config.seed), sequence=np.int64(sequence), step=np.int64(step)))
     return out
 

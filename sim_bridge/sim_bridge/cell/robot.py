@@ -2,7 +2,7 @@
 
 The robot is pybullet_data's ``franka_panda/panda.urdf`` (7 revolute arm joints, 2 prismatic
 finger joints), loaded with a fixed base into a PyBullet client that the caller owns (the
-:class:`~sim_bridge.world.SimWorld`). Joints and links are looked up by *name*
+:class:`~sim_bridge.cell.world.SimWorld`). Joints and links are looked up by *name*
 (``f"{arm_id}_joint1..7"``, ``f"{arm_id}_finger_joint1/2"``, ``f"{arm_id}_hand"``), never by
 index. Self-collision is off (PyBullet's default; adjacent Panda collision meshes overlap).
 
@@ -67,7 +67,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Home joint configuration of the authors' data generation (facts §3.1) [rad]; it parks the
+#: Home joint configuration of the authors' data generation [rad]; it parks the
 #: hand behind and above the base, out of a front camera's view.
 PANDA_HOME_JOINTS: tuple[float, ...] = (0.1391, -1.5436, 0.1370, -1.9155, 0.0078, 1.1054, 0.9749)
 #: Distance of the tool tip (fingertip pad centre) from the ``panda_hand`` origin along hand z [m].
@@ -98,7 +98,7 @@ class RobotConfig:
     base_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: Base orientation in the world frame, quaternion (x, y, z, w).
     base_orientation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
-    #: Joint configuration the robot is created in [rad] (facts §3.1 home).
+    #: Joint configuration the robot is created in [rad] (the authors' home pose).
     home_joints: tuple[float, ...] = PANDA_HOME_JOINTS
     #: Gripper opening the robot is created with [m] (open, as after Franka homing).
     home_gripper_width: float = MAX_GRIPPER_WIDTH
@@ -115,7 +115,7 @@ class RobotConfig:
     gripper_force: float = 20.0
     #: Finger speed limit [m/s] (the URDF velocity limit).
     gripper_max_speed: float = 0.2
-    #: Finger contact friction, as in the authors' simulation (facts §3.1): lateral, spinning
+    #: Finger contact friction, as in the authors' simulation: lateral, spinning
     #: [m], rolling [m]. Low lateral friction keeps pushes from dragging objects sideways.
     finger_lateral_friction: float = 0.1
     finger_spinning_friction: float = 0.1

@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sim_bridge.camera import CameraFrame  # noqa: E402
-from sim_bridge.config import CellConfig  # noqa: E402
+from sim_bridge.cell.camera import CameraFrame  # noqa: E402
+from sim_bridge.cell.config import CellConfig  # noqa: E402
 from sqpd_core.geometry import transform_points  # noqa: E402
 from sqpd_core.perception.preprocess import PreprocessConfig, preprocess_cloud  # noqa: E402
 
@@ -20,9 +20,7 @@ def plot_capture(frame: CameraFrame, cell: CellConfig, path: Path, rng: np.rando
                  title: str) -> None:
     """Depth [m], labels (0 = none), and the preprocessed cloud in the base frame, top view."""
     points = transform_points(frame.camera_pose, frame.points.reshape(-1, 3))
-    config = PreprocessConfig(workspace_center=tuple(cell.workspace_center),
-                              workspace_size=tuple(cell.workspace_size),
-                              workspace_height=cell.workspace_height, table_z=cell.table_top_z)
+    config = PreprocessConfig(geometry=cell.geometry)
     cloud, labels = preprocess_cloud(points, frame.labels.reshape(-1), config, rng)
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     image = axes[0].imshow(frame.depth, cmap="viridis")

@@ -1,10 +1,10 @@
 """Parameters of the simulated cell and of its wrist depth camera.
 
 Frames and units: SI (m, rad, s, kg). Every position is in the robot base frame
-(``panda_link0``, z up), which is also the simulation's world frame (ARCHITECTURE §5): the cell
-requires the robot base at the world origin. The layout defaults are the authors' cell
-(reference facts §3.1); the camera defaults are an Azure Kinect in NFOV_2X2BINNED mode
-(hardware interfaces §1.5) mounted on the Panda hand.
+(``panda_link0``, z up), which is also the simulation's world frame (docs/ARCHITECTURE.md,
+"Conventions"): the cell requires the robot base at the world origin. The layout defaults are
+the authors' simulated cell; the camera defaults are an Azure Kinect in NFOV_2X2BINNED mode
+(docs/ARCHITECTURE.md, Hardware contract) mounted on the Panda hand.
 
 Both dataclasses are frozen (hashable, safe to share between worlds) and validated on
 construction: a bad value raises :class:`ValueError` naming the field and the value.
@@ -19,8 +19,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sim_bridge.camera import intrinsics_matrix
-from sim_bridge.robot import RobotConfig
+from sim_bridge.cell.camera import intrinsics_matrix
+from sim_bridge.cell.robot import RobotConfig
+from sqpd_core.cell import CellGeometry
 
 __all__ = ["DEFAULT_CAPTURE_JOINTS", "DEFAULT_HAND_TO_CAMERA", "CameraConfig", "CellConfig"]
 
@@ -89,11 +90,11 @@ def _vector(values: Sequence[float], length: int, name: str, positive: bool = Fa
 class CellConfig:
     """The simulated cell: tables, workspace, physics, scene generation and capture pose."""
 
-    #: Height of the workspace table top above the robot base [m] (the authors' 0.243 m).
-    table_top_z: float = 0.243
+    #: Table height, workspace box and push length: the one owner, shared with sqpd_core.
+    geometry: CellGeometry = field(default_factory=CellGeometry)
     #: Workspace ("high") table box, full size x, y, z [m].
     table_size: tuple[float, float, float] = (0.5, 0.895, 0.05)
-    #: Centre of the workspace table in x, y [m]; its z follows from ``table_top_z``.
+    #: Centre of the workspace table in x, y [m]; its z follows from ``geometry.table_z``.
     table_xy: tuple[float, float] = (0.405, -0.0375)
     #: Robot mount ("low") table box, full size x, y, z [m].
     mount_table_size: tuple[float, float, float] = (0.8, 0.6, 0.075)
@@ -101,12 +102,6 @@ class CellConfig:
     mount_table_center: tuple[float, float, float] = (0.26, 0.0, -0.0495)
     #: Height of the ground plane [m].
     ground_z: float = -0.8
-    #: Centre of the workspace footprint in x, y [m] (objects are placed around it).
-    workspace_center: tuple[float, float] = (0.405, 0.0)
-    #: Workspace footprint, full size x, y [m]: x in [0.149, 0.661], y in [-0.256, 0.256].
-    workspace_size: tuple[float, float] = (0.512, 0.512)
-    #: Workspace height above the table top [m] (the voxel grid's 48 x 4 mm).
-    workspace_height: float = 0.192
     #: Physics time step [s] (PyBullet's 240 Hz default).
     time_step: float = 1.0 / 240.0
     #: Gravity along the base z axis [m/s^2].
@@ -146,18 +141,17 @@ class CellConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
 
     def __post_init__(self) -> None:
-        _require(_finite(self.table_top_z), "table_top_z", self.table_top_z, "finite")
+        _require(isinstance(self.geometry, CellGeometry), "geometry", self.geometry,
+                 "a CellGeometry")
         _vector(self.table_size, 3, "table_size", positive=True)
         _vector(self.table_xy, 2, "table_xy")
         _vector(self.mount_table_size, 3, "mount_table_size", positive=True)
         _vector(self.mount_table_center, 3, "mount_table_center")
         _require(
-            _finite(self.ground_z) and self.ground_z < self.table_top_z - self.table_size[2],
+            _finite(self.ground_z) and self.ground_z < self.geometry.table_z - self.table_size[2],
             "ground_z", self.ground_z, "finite and below the workspace table",
         )
-        _vector(self.workspace_center, 2, "workspace_center")
-        _vector(self.workspace_size, 2, "workspace_size", positive=True)
-        for name in ("workspace_height", "time_step", "settle_interval", "settle_timeout",
+        for name in ("time_step", "settle_interval", "settle_timeout",
                      "settle_displacement", "settle_rotation", "max_bottom_gap", "max_tilt",
                      "placement_square"):
             _positive(getattr(self, name), name)
@@ -173,8 +167,8 @@ class CellConfig:
         _require(self.max_tilt < math.pi / 4, "max_tilt", self.max_tilt, "< pi/4 rad")
         _require(_finite(self.min_visible_fraction) and 0.0 <= self.min_visible_fraction <= 1.0,
                  "min_visible_fraction", self.min_visible_fraction, "in [0, 1]")
-        _require(self.placement_square <= min(self.workspace_size), "placement_square",
-                 self.placement_square, f"<= the workspace size {self.workspace_size}")
+        _require(self.placement_square <= min(self.geometry.workspace_size), "placement_square",
+                 self.placement_square, f"<= the workspace size {self.geometry.workspace_size}")
         _vector(self.capture_joints, 7, "capture_joints")
         _require(isinstance(self.robot, RobotConfig), "robot", self.robot, "a RobotConfig")
         _require(
@@ -188,21 +182,16 @@ class CellConfig:
     @property
     def table_center(self) -> FloatArray:
         """(3,) float64, centre of the workspace table box in the base frame [m]."""
-        return np.array([*self.table_xy, self.table_top_z - self.table_size[2] / 2.0])
+        return self.table_center_at(self.geometry.table_z)
+
+    def table_center_at(self, table_z: float) -> FloatArray:
+        """(3,) float64, centre of the workspace table box whose top is at ``table_z`` [m]."""
+        return np.array([*self.table_xy, table_z - self.table_size[2] / 2.0])
 
     @property
     def workspace_bounds(self) -> FloatArray:
-        """(3, 2) float64, [min, max] of the workspace box along x, y, z in the base frame [m].
-
-        z spans the table top to ``workspace_height`` above it.
-        """
-        cx, cy = self.workspace_center
-        hx, hy = self.workspace_size[0] / 2.0, self.workspace_size[1] / 2.0
-        return np.array([
-            [cx - hx, cx + hx],
-            [cy - hy, cy + hy],
-            [self.table_top_z, self.table_top_z + self.workspace_height],
-        ])
+        """(3, 2) float64, [min, max] of the workspace box along x, y, z in the base frame [m]."""
+        return np.array(self.geometry.workspace_bounds)
 
 
 @dataclass(frozen=True)

@@ -18,15 +18,17 @@ import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from sqpd_core.cell import CellGeometry
 from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics import create_backend, flat_poses, parse_request, rollout
 from sqpd_core.dynamics.checkpoints import shipped_checkpoint
+from sqpd_core.dynamics.registry import is_learned
 from sqpd_core.geometry import pose_to_pos_quat, se2_pose
 from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays, superquadric_msg
 
-TABLE_Z = 0.243
+TABLE_Z = CellGeometry.table_z  # the benchmark scene sits on the default cell's table
 CASES = {"K300_H1_N4": (300, 1, 4), "K500_H3_N4": (500, 3, 4)}
 
 
@@ -69,7 +71,7 @@ def _percentiles(times_s: list[float]) -> tuple[float, float]:
 def run_bench(config: BenchConfig) -> dict:
     """Measure every case; returns ``{"predict_push": {case: {...}}, "config": {...}}``."""
     checkpoint = config.checkpoint
-    learned = config.backend in ("sqpdnet", "mlp")
+    learned = is_learned(config.backend)
     if learned and not checkpoint:
         checkpoint = str(shipped_checkpoint(config.backend))
     executable = shutil.which("dynamics_server")
@@ -82,7 +84,7 @@ def run_bench(config: BenchConfig) -> dict:
         argv += ["-p", f"checkpoint:={checkpoint}"]
     server = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                               start_new_session=True)
-    options = ({"checkpoint": checkpoint, "table_z": TABLE_Z, "precision": config.precision,
+    options = ({"checkpoint": checkpoint, "precision": config.precision,
                 "num_threads": config.num_threads} if learned else {})
     model = create_backend(config.backend, **options)
     context = rclpy.Context()
@@ -120,8 +122,9 @@ def run_bench(config: BenchConfig) -> dict:
                 t0 = time.perf_counter()
                 parsed = parse_request(arrays["positions"], arrays["quaternions"],
                                        arrays["sizes"], arrays["e1"], arrays["e2"], 0, h,
-                                       actions, max_objects=16, max_rows=100000)
-                flat_poses(rollout(model, parsed, TABLE_Z))
+                                       actions, table_z=TABLE_Z, max_objects=16,
+                                       max_rows=100000)
+                flat_poses(rollout(model, parsed))
                 if i >= config.warmup:
                     inprocess_s.append(time.perf_counter() - t0)
             s50, s99 = _percentiles(service_s)

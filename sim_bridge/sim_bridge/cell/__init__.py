@@ -1,0 +1,1 @@
+"""The simulated cell: PyBullet world and objects, the Panda and its tracker, the wrist camera."""
