@@ -3,22 +3,69 @@
 Regenerate the split with the command in ``tests/data/push_small/generate.json`` (see
 ``tests/data/README.md``); the checkpoints with ``scripts/reproduce_dynamics.sh``
 (``sqpd_core/assets/README.md``).
+
+Accuracy regression. ``docs/results/shipped_models_push_small.json`` holds the figures of the
+shipped checkpoints on the shipped split, written once by
+
+    sqpd eval dynamics --data tests/data/push_small --models sqpdnet,mlp,static \\
+        --json docs/results/shipped_models_push_small.json
+
+The tests re-evaluate and hold every learned figure (position [cm] and orientation [deg], overall
+and per object count) to a band of +-10 % around the recorded value. The band is two-sided on
+purpose: a figure more than 10 % *better* also fails, because then the recorded results (and the
+README built on them) no longer describe the shipped model; re-run the command above and commit
+the new file together with the change that moved the figures. The no-motion baseline does not
+depend on any network, only on the data and the metric code, so it must reproduce to 1e-9
+(relative). Orderings held: both learned models strictly below no-motion on position; SQPD-Net
+below no-motion on orientation, which the recorded figures show (4.35 deg vs 4.89 deg). The MLP's
+orientation (4.83 deg) is within about 1 % of no-motion's and no ordering is claimed for it.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from sqpd_core.data.dataset import iter_split, tuple_paths
-from sqpd_core.dynamics import create_backend
+from sqpd_core.dynamics import ObjectSet, PushBatch, create_backend
 from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_core.dynamics.evaluation import evaluate_models
+from sqpd_core.geometry import planar_frame, wrap_angle, yaw_of
 
-SPLIT = Path(__file__).resolve().parents[1] / "data" / "push_small"
+REPO = Path(__file__).resolve().parents[2]
+SPLIT = REPO / "tests" / "data" / "push_small"
+RECORDED = REPO / "docs" / "results" / "shipped_models_push_small.json"
+BAND = 0.10  # relative half-width of the accepted band around each recorded learned figure
+STATIC_RTOL = 1e-9  # the no-motion figures are pure numpy on fixed data
+METRICS = ("pos_err_cm", "rot_err_deg")
+# bfloat16 vs float32 on this split (measured: means differ by < 0.1 %, single objects by at most
+# 0.82 mm / 0.21 deg); the bounds leave room for another CPU's bf16 kernels.
+BF16_MEAN_RTOL = 0.02
+BF16_MAX_POS_M = 2e-3
+BF16_MAX_ROT_DEG = 0.5
+# The learned backends run on one torch thread (num_threads=1): K = 1 batches gain nothing from
+# more, and on a shared 2-core machine the OpenMP pool only contends (about 6x slower).
+
+
+@pytest.fixture(scope="module")
+def tuples() -> list:
+    return list(iter_split(SPLIT))
+
+
+@pytest.fixture(scope="module")
+def recorded() -> dict[str, Any]:
+    return json.loads(RECORDED.read_text())
+
+
+@pytest.fixture(scope="module")
+def report(tuples: list) -> dict[str, Any]:
+    models = {name: create_backend(name, num_threads=1) for name in ("sqpdnet", "mlp")}
+    models["static"] = create_backend("static")
+    return evaluate_models(models, tuples)
 
 
 def test_the_small_split_is_complete_and_balanced() -> None:
@@ -42,9 +89,86 @@ def test_shipped_checkpoints_carry_their_provenance(model: str) -> None:
     assert provenance["seed"] == 1 and provenance["num_train_tuples"] == 12000
 
 
-def test_shipped_sqpdnet_beats_the_no_motion_baseline_on_the_small_split() -> None:
-    tuples = list(iter_split(SPLIT))
-    models = {"sqpdnet": create_backend("sqpdnet"),
-              "static": create_backend("static")}
-    report = evaluate_models(models, tuples)["models"]
-    assert report["sqpdnet"]["pos_err_cm"] < 0.6 * report["static"]["pos_err_cm"]
+def test_the_recorded_figures_are_of_this_split(recorded: dict, tuples: list) -> None:
+    assert Path(recorded["data"]).name == SPLIT.name
+    assert recorded["num_tuples"] == len(tuples)
+    assert set(recorded["models"]) == {"sqpdnet", "mlp", "static"}
+    counts = {str(n): 50 * n for n in range(1, 5)}  # objects per count: 50 tuples of n objects
+    for entry in recorded["models"].values():
+        assert {n: s["count"] for n, s in entry["by_num_objects"].items()} == counts
+
+
+def _figures(entry: dict, metric: str) -> dict[str, float]:
+    """Overall and per-object-count values of ``metric`` in one model's report entry."""
+    figures = {"overall": entry[metric]}
+    figures |= {f"{n} objects": s[metric] for n, s in entry["by_num_objects"].items()}
+    return figures
+
+
+@pytest.mark.parametrize("metric", METRICS)
+@pytest.mark.parametrize("model", ["sqpdnet", "mlp"])
+def test_learned_figures_stay_within_the_band_of_the_recorded_ones(
+    report: dict, recorded: dict, model: str, metric: str
+) -> None:
+    now = _figures(report["models"][model], metric)
+    then = _figures(recorded["models"][model], metric)
+    assert now.keys() == then.keys()
+    outside = {k: (now[k], then[k]) for k in now
+               if not (1 - BAND) * then[k] <= now[k] <= (1 + BAND) * then[k]}
+    assert outside == {}, (
+        f"{model} {metric} (now, recorded) outside +-{BAND:.0%}: {outside}; if intended, "
+        "re-record docs/results/shipped_models_push_small.json (see the module docstring)")
+
+
+@pytest.mark.parametrize("metric", METRICS)
+def test_no_motion_figures_reproduce_exactly(report: dict, recorded: dict, metric: str) -> None:
+    now = _figures(report["models"]["static"], metric)
+    then = _figures(recorded["models"]["static"], metric)
+    for key, value in then.items():
+        assert now[key] == pytest.approx(value, rel=STATIC_RTOL), key
+
+
+@pytest.mark.parametrize("model", ["sqpdnet", "mlp"])
+def test_learned_models_beat_no_motion_on_position(report: dict, model: str) -> None:
+    figures = report["models"]
+    assert figures[model]["pos_err_cm"] < figures["static"]["pos_err_cm"]
+    for n, entry in figures[model]["by_num_objects"].items():
+        assert entry["pos_err_cm"] < figures["static"]["by_num_objects"][n]["pos_err_cm"], n
+
+
+def test_sqpdnet_beats_no_motion_on_orientation_and_the_mlp_on_position(
+    report: dict, recorded: dict
+) -> None:
+    then = recorded["models"]
+    assert then["sqpdnet"]["rot_err_deg"] < then["static"]["rot_err_deg"]  # what was recorded
+    now = report["models"]
+    assert now["sqpdnet"]["rot_err_deg"] < now["static"]["rot_err_deg"]
+    assert now["sqpdnet"]["pos_err_cm"] < now["mlp"]["pos_err_cm"]
+
+
+def _planar(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 4, 4) -> origins xy (..., 2) [m] and planar yaws (...) [rad]."""
+    return poses[..., :2, 3], yaw_of(planar_frame(poses)[..., :3, :3])
+
+
+def test_bfloat16_inference_stays_close_to_float32(tuples: list, report: dict) -> None:
+    fp32 = create_backend("sqpdnet", num_threads=1)
+    bf16 = create_backend("sqpdnet", precision="bfloat16", num_threads=1)
+    position, rotation = [], []
+    for t in tuples:
+        objects = ObjectSet.before_push(t)
+        push = PushBatch(t.push_start[None].astype(np.float64), np.array([float(t.push_yaw)]))
+        xy_a, yaw_a = _planar(fp32.predict(t.poses_before[None], objects, push)[0])
+        xy_b, yaw_b = _planar(bf16.predict(t.poses_before[None], objects, push)[0])
+        position.append(np.linalg.norm(xy_a - xy_b, axis=-1))
+        rotation.append(np.degrees(np.abs(wrap_angle(yaw_a - yaw_b))))
+    position, rotation = np.concatenate(position), np.concatenate(rotation)
+    assert position.max() > 0.0, "precision='bfloat16' must really change the arithmetic"
+    assert position.max() <= BF16_MAX_POS_M
+    assert rotation.max() <= BF16_MAX_ROT_DEG
+
+    low = evaluate_models({"sqpdnet": bf16}, tuples)["models"]["sqpdnet"]
+    full = report["models"]["sqpdnet"]
+    for metric in METRICS:
+        assert low[metric] == pytest.approx(full[metric], rel=BF16_MEAN_RTOL), metric
+    assert low["rot_err_deg"] < report["models"]["static"]["rot_err_deg"]
