@@ -22,6 +22,7 @@ def register_plot_dataset(subparsers: argparse._SubParsersAction) -> None:
 def _run_plot_dataset(args: argparse.Namespace) -> int:
     from sqpd_core.data.dataset import iter_split, load_tuple, tuple_paths
     from sqpd_core.data.plots import plot_labelled_cloud, plot_motion_distributions
+    from sqpd_core.provenance import run_record, write_json_atomic
 
     paths = tuple_paths(args.data)
     if not paths:
@@ -30,10 +31,11 @@ def _run_plot_dataset(args: argparse.Namespace) -> int:
     summary = plot_motion_distributions(iter_split(args.data), args.out / "motions.png",
                                         f"{args.data.name}: {len(paths)} tuples")
     plot_labelled_cloud(load_tuple(paths[0]), args.out / "cloud.png", f"{paths[0].name}")
-    report = {"data": str(args.data), "num_tuples": len(paths), "by_num_objects": summary}
+    report = {"num_tuples": len(paths), "by_num_objects": summary,
+              "provenance": run_record(data={"split": args.data}, seed=None)}
     print(json.dumps(report, indent=2))
     if args.json:
-        args.json.write_text(json.dumps(report, indent=2))
+        write_json_atomic(args.json, report)
     return 0
 
 
@@ -62,16 +64,12 @@ def register_train(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_train_dynamics(args: argparse.Namespace) -> int:
-    import shlex
-    import sys
-
     from sqpd_core.dynamics.training import TrainConfig, train
 
     config = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size,
                          lr=args.lr, noise_std=args.noise_std, seed=args.seed,
                          num_threads=args.threads)
-    log = train(config, args.train, args.val, args.out, resume=not args.fresh,
-                command="sqpd " + shlex.join(sys.argv[1:]))
+    log = train(config, args.train, args.val, args.out, resume=not args.fresh)
     print(json.dumps({k: log[k] for k in ("best", "wall_time_s") if k in log}, indent=2))
     return 0
 
@@ -100,23 +98,28 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
 
 def _run_eval_dynamics(args: argparse.Namespace) -> int:
     from sqpd_core.data.dataset import load_tuple, tuple_paths
-    from sqpd_core.dynamics.evaluation import evaluate_models, plot_predictions
+    from sqpd_core.dynamics.checkpoints import shipped_checkpoint
+    from sqpd_core.dynamics.evaluation import evaluate_models
+    from sqpd_core.dynamics.plots import plot_predictions
     from sqpd_core.dynamics.registry import create_backend, is_learned
+    from sqpd_core.provenance import run_record, write_json_atomic
 
     paths = tuple_paths(args.data)[: args.limit]
     if not paths:
         raise SystemExit(f"eval dynamics: no tuples in {args.data}")
     tuples = [load_tuple(p) for p in paths]
-    models = {}
-    for name in [m.strip() for m in args.models.split(",") if m.strip()]:
-        options = {"checkpoint": getattr(args, name)} if is_learned(name) else {}
-        models[name] = create_backend(name, **options)
+    names = [m.strip() for m in args.models.split(",") if m.strip()]
+    checkpoints = {name: getattr(args, name) or shipped_checkpoint(name)
+                   for name in names if is_learned(name)}
+    models = {name: create_backend(name, **({"checkpoint": checkpoints[name]}
+                                           if name in checkpoints else {}))
+              for name in names}
     report = evaluate_models(models, tuples, progress=True)
-    report["data"] = str(args.data)
+    report["provenance"] = run_record(data={"split": args.data}, seed=None,
+                                      checkpoints=checkpoints)
     print(json.dumps(report, indent=2))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2))
+        write_json_atomic(args.json, report)
     if args.plot:
         plot_predictions(models, tuples, args.plot, title=f"{args.data.name}")
     return 0
@@ -153,8 +156,6 @@ def _register_eval_equivariance(which: argparse._SubParsersAction) -> None:
 
 
 def _run_eval_equivariance(args: argparse.Namespace) -> int:
-    import shlex
-    import sys
     import time
 
     import numpy as np
@@ -166,9 +167,10 @@ def _run_eval_equivariance(args: argparse.Namespace) -> int:
         DEFAULT_STEPS,
         equivariance_study,
         numerical_equivariance,
-        plot_equivariance_study,
     )
+    from sqpd_core.dynamics.plots import plot_equivariance_study
     from sqpd_core.dynamics.sqpdnet import build_net, load_model
+    from sqpd_core.provenance import run_record, write_json_atomic
 
     started = time.perf_counter()
     torch.set_num_threads(args.threads)
@@ -191,16 +193,16 @@ def _run_eval_equivariance(args: argparse.Namespace) -> int:
     steps = DEFAULT_STEPS if args.steps is None else args.steps
     study = equivariance_study(tuples, repeats=args.repeats, copies=args.copies, steps=steps,
                                seed=args.seed, rng=rng)
-    report = {"command": "sqpd " + shlex.join(sys.argv[1:]), "data": str(args.data),
-              "numerical": numerical, "study": study,
-              "wall_time_s": time.perf_counter() - started}
+    report = {"numerical": numerical, "study": study,
+              "wall_time_s": time.perf_counter() - started,
+              "provenance": run_record(data={"split": args.data}, seed=args.seed,
+                                       checkpoints={"sqpdnet": checkpoint} if checkpoint else {})}
     summary = {k: {f: v[f] for f in ("train_position_cm", "test_position_cm", "test_train_ratio",
                                      "train_orientation_deg", "test_orientation_deg")}
                for k, v in study.items()}
     print(json.dumps({"numerical": numerical, "study": summary,
                       "wall_time_s": report["wall_time_s"]}, indent=2))
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(report, indent=2))
+    write_json_atomic(args.json, report)
     if args.plot:
         plot_equivariance_study(study, args.plot, title=f"equivariance study, {args.data.name}: "
                                 f"{args.repeats} tuples x {args.copies} copies")

@@ -23,10 +23,10 @@ from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics.equivariance import (
     equivariance_study,
     numerical_equivariance,
-    plot_equivariance_study,
     random_planar_transforms,
     transform_tuple,
 )
+from sqpd_core.dynamics.plots import plot_equivariance_study
 from sqpd_core.dynamics.sqpdnet import MLPDynamics, SQPDNet
 from sqpd_core.geometry import make_pose, rot_z, so3_exp, wrap_angle
 

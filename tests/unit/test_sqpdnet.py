@@ -18,6 +18,9 @@ from scipy.spatial.transform import Rotation
 from sqpd_core.data.dataset import PushTuple, iter_split, save_tuple
 from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics import ObjectSet, PushBatch, create_backend
+from sqpd_core.dynamics.augmentation import augment
+from sqpd_core.dynamics.dataset import PushSampleDataset
+from sqpd_core.dynamics.evaluation import evaluate_model
 from sqpd_core.dynamics.features import (
     BOX_E2_THRESHOLD,
     EXPONENTS,
@@ -32,6 +35,7 @@ from sqpd_core.dynamics.features import (
     motion_labels,
     shape_class_from_exponents,
 )
+from sqpd_core.dynamics.loss import push_loss
 from sqpd_core.dynamics.sqpdnet import (
     LearnedDynamics,
     MLPDynamics,
@@ -43,16 +47,7 @@ from sqpd_core.dynamics.sqpdnet import (
     save_checkpoint,
 )
 from sqpd_core.dynamics.static import StaticModel
-from sqpd_core.dynamics.training import (
-    BEST_CHECKPOINT,
-    LAST_CHECKPOINT,
-    PushSampleDataset,
-    TrainConfig,
-    augment,
-    evaluate_model,
-    push_loss,
-    train,
-)
+from sqpd_core.dynamics.training import BEST_CHECKPOINT, LAST_CHECKPOINT, TrainConfig, train
 from sqpd_core.geometry import (
     make_pose,
     matrix_to_quat,

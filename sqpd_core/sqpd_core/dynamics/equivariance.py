@@ -19,28 +19,29 @@ Both compare a model on a scene with the model on the same scene moved by a plan
 Normalisation: :meth:`Normalization.fit` rejects fewer than 2 ego samples (the standard deviation
 of one sample is undefined), so the study trains with :meth:`Normalization.identity` (inputs and
 the position output in SI units, as in the untrained-network tests). Training uses the loss of
-:func:`~sqpd_core.dynamics.training.push_loss`, plain Adam, no noise augmentation.
+:func:`~sqpd_core.dynamics.loss.push_loss`, plain Adam, no noise augmentation.
 
-Metrics follow :func:`~sqpd_core.dynamics.training.evaluate_model`: position error
+Errors are those of :func:`~sqpd_core.dynamics.evaluation.push_errors`: position error
 ``|dxy_pred - dxy_gt|`` of the object origin in the base frame [cm], orientation error
 ``|wrap(dtheta_pred - dtheta_gt)|`` of the planar yaw (yaw of ``C`` in ``T = C U``) [deg].
+The figure is :func:`~sqpd_core.dynamics.plots.plot_equivariance_study`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from sqpd_core.data.dataset import PushTuple
+from sqpd_core.dynamics.dataset import PushSampleDataset
+from sqpd_core.dynamics.evaluation import planar_yaw, push_errors
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet, PushBatch
+from sqpd_core.dynamics.loss import push_loss
 from sqpd_core.dynamics.sqpdnet import (
     LearnedDynamics,
     Normalization,
@@ -48,8 +49,7 @@ from sqpd_core.dynamics.sqpdnet import (
     build_net,
     predict_deltas,
 )
-from sqpd_core.dynamics.training import PushSampleDataset, push_loss
-from sqpd_core.geometry import planar_frame, se2_pose, wrap_angle, yaw_of
+from sqpd_core.geometry import se2_pose, wrap_angle
 
 __all__ = [
     "DEFAULT_LR",
@@ -59,7 +59,6 @@ __all__ = [
     "equivariance_study",
     "fit_single_tuple",
     "numerical_equivariance",
-    "plot_equivariance_study",
     "random_planar_transforms",
     "transform_tuple",
 ]
@@ -118,11 +117,6 @@ def _as_model(model: DynamicsModel | PushDynamicsNet) -> DynamicsModel:
     if isinstance(model, PushDynamicsNet):
         return LearnedDynamics(model, Normalization.identity())
     return model
-
-
-def _planar_yaw(poses: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(..., 4, 4) poses -> (...) yaw (rad) of their planar frames C."""
-    return yaw_of(planar_frame(poses)[..., :3, :3])
 
 
 def _rotation_angle(Ra: NDArray[np.float64], Rb: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -185,7 +179,7 @@ def numerical_equivariance(
         base, moved = predicted[0], predicted[1:]
         expected = C[:, None] @ base[None]  # (T, N, 4, 4)
         position.append(np.linalg.norm(moved[..., :3, 3] - expected[..., :3, 3], axis=-1))
-        yaw.append(np.abs(wrap_angle(_planar_yaw(moved) - _planar_yaw(expected))))
+        yaw.append(np.abs(wrap_angle(planar_yaw(moved) - planar_yaw(expected))))
         rotation.append(_rotation_angle(moved[..., :3, :3], expected[..., :3, :3]))
         base_motion = max(base_motion, float(np.linalg.norm(
             base[:, :3, 3] - before[:, :3, 3], axis=-1).max()))
@@ -261,13 +255,7 @@ def _push_errors(
     push = PushBatch(np.stack([t.push_start for t in tuples]).astype(np.float64),
                      np.array([float(t.push_yaw) for t in tuples]))
     predicted = model.predict(before, ObjectSet.before_push(first), push)
-    dxy_gt = after[..., :2, 3] - before[..., :2, 3]
-    dxy_pred = predicted[..., :2, 3] - before[..., :2, 3]
-    yaw_before = _planar_yaw(before)
-    dtheta_gt = wrap_angle(_planar_yaw(after) - yaw_before)
-    dtheta_pred = wrap_angle(_planar_yaw(predicted) - yaw_before)
-    return (100.0 * np.linalg.norm(dxy_pred - dxy_gt, axis=-1),
-            np.degrees(np.abs(wrap_angle(dtheta_pred - dtheta_gt))))
+    return push_errors(before, after, predicted)
 
 
 def _study_tuples(
@@ -395,48 +383,3 @@ def equivariance_study(
         }
     return report
 
-
-def plot_equivariance_study(study: dict[str, Any], path: Path, title: str = "") -> Path:
-    """Train vs test errors of each model (mean ± std, log scale), as a PNG.
-
-    Left: position error [cm]; right: orientation error [deg]; per model one train and one
-    test bar (mean over the evaluations, std as error bar), with each repeat's train error and
-    mean test error as dots. Written with the Agg canvas.
-
-    Args:
-        study: the result of :func:`equivariance_study`.
-        path: the PNG to write (parent directories are created).
-        title: figure title.
-
-    Returns:
-        ``path``.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure = Figure(figsize=(9.0, 4.0), dpi=100)
-    FigureCanvasAgg(figure)
-    kinds = list(study)
-    x = np.arange(len(kinds))
-    for column, (quantity, unit) in enumerate((("position", "cm"), ("orientation", "deg"))):
-        ax = figure.add_subplot(1, 2, column + 1)
-        for offset, split, colour in ((-0.2, "train", "tab:blue"), (0.2, "test", "tab:orange")):
-            key = f"{split}_{quantity}_{unit}"
-            mean = np.array([study[k][key]["mean"] for k in kinds])
-            std = np.array([study[k][key]["std"] for k in kinds])
-            ax.bar(x + offset, mean, width=0.4, color=colour, label=split,
-                   yerr=np.stack([np.minimum(std, 0.9 * mean), std]), capsize=4)
-        for i, k in enumerate(kinds):
-            rows = study[k]["per_repeat"]
-            train = [row[f"train_{quantity}_{unit}"] for row in rows]
-            test = [row[f"test_{quantity}_{unit}"]["mean"] for row in rows]
-            ax.plot(np.full(len(rows), i - 0.2), train, ".", color="k", ms=3)
-            ax.plot(np.full(len(rows), i + 0.2), test, ".", color="k", ms=3)
-        ax.set(xticks=x, xticklabels=kinds, yscale="log",
-               ylabel=f"{quantity} error [{unit}]", title=f"{quantity}")
-        ax.grid(True, axis="y", alpha=0.3)
-        ax.legend()
-    if title:
-        figure.suptitle(title)
-    figure.tight_layout()
-    figure.savefig(path)
-    return path

@@ -95,6 +95,21 @@ def parse_request(
         raise RequestError("objects: the scene is empty; send at least one object")
     if n > max_objects:
         raise RequestError(f"objects: {n} objects exceed the limit of {max_objects}")
+    norms = _check_objects(positions, quaternions, sizes, e1, e2)
+    frame, table = _parse_actions(action_frame, horizon, actions, n, max_rows)
+    poses = pose_from_pos_quat(positions, quaternions / norms[:, None])
+    objects = ObjectSet(poses=poses, sizes=sizes.astype(np.float64), e1=e1.astype(np.float64),
+                        e2=e2.astype(np.float64), table_z=float(table_z))
+    return PredictRequest(objects=objects, actions=table, frame=frame)
+
+
+def _check_objects(
+    positions: np.ndarray, quaternions: np.ndarray, sizes: np.ndarray, e1: np.ndarray,
+    e2: np.ndarray,
+) -> np.ndarray:
+    """Check the N >= 1 objects' fields (shapes as in :func:`parse_request`); returns the
+    (N,) float64 quaternion norms. Raises RequestError naming the first bad field."""
+    n = len(positions)
     fields = {"pose.position": positions, "pose.orientation": quaternions, "size": sizes,
               "e1": e1, "e2": e2}
     for name, values in fields.items():
@@ -119,6 +134,14 @@ def parse_request(
             raise RequestError(
                 f"objects[{i}].{name} = {values[i]:.6g} is outside [{E_RANGE[0]}, {E_RANGE[1]}]"
             )
+    return norms
+
+
+def _parse_actions(
+    action_frame: int, horizon: int, actions: np.ndarray, n: int, max_rows: int
+) -> tuple[ActionFrame, np.ndarray]:
+    """The frame and the (K, H, 4) float64 action rows of a request with ``n`` objects
+    (arguments as in :func:`parse_request`). Raises RequestError naming the first bad row."""
     try:
         frame = ActionFrame(action_frame)
     except ValueError:
@@ -152,10 +175,7 @@ def parse_request(
             raise RequestError(
                 f"actions row {int(np.argmax(bad))}: height and standoff must be >= 0 [m]"
             )
-    poses = pose_from_pos_quat(positions, quaternions / norms[:, None])
-    objects = ObjectSet(poses=poses, sizes=sizes.astype(np.float64), e1=e1.astype(np.float64),
-                        e2=e2.astype(np.float64), table_z=float(table_z))
-    return PredictRequest(objects=objects, actions=table, frame=frame)
+    return frame, table
 
 
 def resolve_pushes(
