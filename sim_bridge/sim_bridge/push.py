@@ -5,12 +5,12 @@ A push is ``(start, yaw, distance)``: the *push point* ``start`` (3,) in the bas
 z axis, and the travel ``distance`` [m] (0.10 m in the paper). The closed gripper is pitched
 ``pitch`` (15 deg) off vertical, leaning into the push direction: tool orientation
 ``Rz(yaw) @ Ry(pi - pitch)``, i.e. the hand z axis points down and forward. The tool tip
-(:data:`sim_bridge.cell.robot.TOOL_TIP_OFFSET` along hand z) is placed on the tool axis through the
-push point, ``tip_standoff`` behind it (back up the axis), so the fingers' extension hits the
-push point. The default standoff reproduces the authors' geometry (their finger frame 0.06 m
-above the push point): the tip is 16.5 mm above and 4.4 mm behind the push point, and the
-lowest finger corner clears the push height by about 5 mm, so a push at table height does not
-scrape the table. :func:`push_tool_pose` gives this pose for planners.
+(:data:`sim_bridge.cell.robot_config.TOOL_TIP_OFFSET` along hand z) is placed on the tool axis
+through the push point, ``tip_standoff`` behind it (back up the axis), so the fingers' extension
+hits the push point. The default standoff reproduces the authors' geometry (their finger frame
+0.06 m above the push point): the tip is 16.5 mm above and 4.4 mm behind the push point, and
+the lowest finger corner clears the push height by about 5 mm, so a push at table height does
+not scrape the table. :func:`push_tool_pose` gives this pose for planners.
 
 Phases (each sent to the robot's joint trajectory controller with :meth:`PandaRobot.set_trajectory`,
 then the world is stepped until the arm has converged):
@@ -502,82 +502,138 @@ def execute_push(
         A :class:`PushResult`; ``success`` False with the reason for every rejection.
     """
     robot = world.robot
-    dt = robot.time_step
     q_now = robot.joint_positions()[:7]
     plan = plan_push(robot, start, yaw, distance, config, q_now, capture_joints)
     if isinstance(plan, PushFailure):
         return PushResult(False, plan.reason, plan.message)
+    log = _PhaseLog(dt=robot.time_step)
+    poses_before = world.object_poses()
+    robot.set_gripper(config.gripper_width)
+    for phase in plan.phases:
+        failure = _execute_phase(world, plan, phase, config, poses_before, log)
+        if failure is not None:
+            return log.result(failure.reason, failure.message)
+    settle = round(config.settle_time / log.dt)
+    world.step(settle)
+    log.record("settle", settle)
+    bounds = np.asarray(world.config.workspace_bounds, dtype=np.float64)
+    failure = _check_final_scene(poses_before, world.object_poses(), bounds, config)
+    if failure is not None:
+        return log.result(failure.reason, failure.message)
+    return log.result(PushReason.OK)
 
-    times: dict[str, float] = {}
-    steps: dict[str, int] = {}
 
-    def result(reason: PushReason, message: str = "") -> PushResult:
+@dataclass
+class _PhaseLog:
+    """Sim time and physics steps spent in each phase of one push (``dt``: time step [s])."""
+
+    dt: float
+    times: dict[str, float] = field(default_factory=dict)
+    steps: dict[str, int] = field(default_factory=dict)
+
+    def record(self, name: str, steps: int) -> None:
+        """Log ``steps`` physics steps for phase ``name``."""
+        self.times[name], self.steps[name] = steps * self.dt, steps
+
+    def result(self, reason: PushReason, message: str = "") -> PushResult:
+        """The push's outcome with the phases logged so far."""
         return PushResult(
-            reason == PushReason.OK, reason, message, dict(times), dict(steps), sum(steps.values())
+            reason == PushReason.OK,
+            reason,
+            message,
+            dict(self.times),
+            dict(self.steps),
+            sum(self.steps.values()),
         )
 
+
+def _execute_phase(
+    world: PushWorld,
+    plan: PushPlan,
+    phase: PushPhase,
+    config: PushConfig,
+    poses_before: FloatArray,
+    log: _PhaseLog,
+) -> PushFailure | None:
+    """Run one phase (a teleport for a fast transit) and check it; the rejection, or None.
+
+    Args:
+        world: the simulated cell.
+        plan: the push being executed (its tool poses at the ends of the push line).
+        phase: the phase to run.
+        config: push parameters.
+        poses_before: (N, 4, 4) float64 object poses before the push, base frame [m].
+        log: where the phase's time and steps are recorded.
+    """
+    robot = world.robot
+    if config.fast_transit and phase.name in ("approach", "return"):
+        robot.reset_joints(phase.positions[-1], gripper_width=config.gripper_width)
+        log.record(phase.name, 0)
+        return None
+    converged, n = _run_phase(world, robot, phase, config, log.dt)
+    log.record(phase.name, n)
+    if phase.name == "descend":
+        moved = _max_displacement(poses_before, world.object_poses())
+        if moved > config.collision_tolerance:
+            return PushFailure(
+                PushReason.COLLISION_ON_DESCENT,
+                f"an object moved {moved * 1e3:.2f} mm before the push (collision)",
+            )
     # Where the tool must be after a phase, and the rejection if it is not there.
     reach_targets = {
         "descend": (plan.start_tool_pose, PushReason.START_NOT_REACHED),
         "push": (plan.end_tool_pose, PushReason.END_NOT_REACHED),
     }
-    poses_before = world.object_poses()
-    robot.set_gripper(config.gripper_width)
-    for phase in plan.phases:
-        if config.fast_transit and phase.name in ("approach", "return"):
-            robot.reset_joints(phase.positions[-1], gripper_width=config.gripper_width)
-            times[phase.name], steps[phase.name] = 0.0, 0
-            continue
-        converged, n = _run_phase(world, robot, phase, config, dt)
-        times[phase.name], steps[phase.name] = n * dt, n
-        if phase.name == "descend":
-            moved = _max_displacement(poses_before, world.object_poses())
-            if moved > config.collision_tolerance:
-                return result(
-                    PushReason.COLLISION_ON_DESCENT,
-                    f"an object moved {moved * 1e3:.2f} mm before the push (collision)",
-                )
-        if phase.name in reach_targets:
-            target, reason = reach_targets[phase.name]
-            position_error, rotation_error = _tool_error(robot.tool_pose(), target)
-            if (
-                not converged
-                or position_error > config.reach_tolerance
-                or rotation_error > config.orientation_tolerance
-            ):
-                return result(
-                    reason,
-                    f"tool {position_error * 1e3:.1f} mm / {rotation_error:.3f} off the "
-                    f"{phase.name} target (converged={converged})",
-                )
-        elif not converged:
-            return result(
-                PushReason.TRACKING_TIMEOUT,
-                f"{phase.name}: arm not within tolerance {config.phase_timeout} s after the end",
+    if phase.name in reach_targets:
+        target, reason = reach_targets[phase.name]
+        position_error, rotation_error = _tool_error(robot.tool_pose(), target)
+        if (
+            not converged
+            or position_error > config.reach_tolerance
+            or rotation_error > config.orientation_tolerance
+        ):
+            return PushFailure(
+                reason,
+                f"tool {position_error * 1e3:.1f} mm / {rotation_error:.3f} off the "
+                f"{phase.name} target (converged={converged})",
             )
-    settle = round(config.settle_time / dt)
-    world.step(settle)
-    steps["settle"], times["settle"] = settle, settle * dt
+    elif not converged:
+        return PushFailure(
+            PushReason.TRACKING_TIMEOUT,
+            f"{phase.name}: arm not within tolerance {config.phase_timeout} s after the end",
+        )
+    return None
 
-    poses_after = world.object_poses()
-    if len(poses_after):
-        dz = np.abs(poses_after[:, 2, 3] - poses_before[:, 2, 3])
-        if np.max(dz) > config.height_tolerance:
-            k = int(np.argmax(dz))
-            return result(
-                PushReason.OBJECT_HEIGHT_CHANGED,
-                f"object {k} height changed by {dz[k] * 1e3:.2f} mm (fell or tilted)",
-            )
-        bounds = np.asarray(world.config.workspace_bounds, dtype=np.float64)
-        centres = poses_after[:, :3, 3]
-        outside = np.any((centres < bounds[:, 0]) | (centres > bounds[:, 1]), axis=1)
-        if np.any(outside):
-            k = int(np.argmax(outside))
-            return result(
-                PushReason.OBJECT_LEFT_WORKSPACE,
-                f"object {k} centre {np.round(centres[k], 3).tolist()} m left the workspace",
-            )
-    return result(PushReason.OK)
+
+def _check_final_scene(
+    poses_before: FloatArray, poses_after: FloatArray, bounds: FloatArray, config: PushConfig
+) -> PushFailure | None:
+    """The after-push rejections (an object fell or tilted, or left the workspace), or None.
+
+    Args:
+        poses_before, poses_after: (N, 4, 4) float64 object poses before / after the push,
+            base frame [m].
+        bounds: (3, 2) float64 [min, max] of the workspace box along x, y, z, base frame [m].
+        config: push parameters (``height_tolerance``).
+    """
+    if not len(poses_after):
+        return None
+    dz = np.abs(poses_after[:, 2, 3] - poses_before[:, 2, 3])
+    if np.max(dz) > config.height_tolerance:
+        k = int(np.argmax(dz))
+        return PushFailure(
+            PushReason.OBJECT_HEIGHT_CHANGED,
+            f"object {k} height changed by {dz[k] * 1e3:.2f} mm (fell or tilted)",
+        )
+    centres = poses_after[:, :3, 3]
+    outside = np.any((centres < bounds[:, 0]) | (centres > bounds[:, 1]), axis=1)
+    if np.any(outside):
+        k = int(np.argmax(outside))
+        return PushFailure(
+            PushReason.OBJECT_LEFT_WORKSPACE,
+            f"object {k} centre {np.round(centres[k], 3).tolist()} m left the workspace",
+        )
+    return None
 
 
 def _run_phase(

@@ -1,4 +1,5 @@
-"""Tests for sim_bridge.cell.robot: the simulated Panda in real PyBullet physics (no mocks).
+"""Tests for sim_bridge.cell.robot (with robot_config, trajectory, kinematics): the simulated
+Panda in real PyBullet physics (no mocks).
 
 Independent references: pinocchio's forward kinematics of the same URDF (pybullet_data's
 ``franka_panda/panda.urdf``) for the link poses; the analytic linear interpolation and the
@@ -20,13 +21,9 @@ import pybullet_data
 import pytest
 from pybullet_utils.bullet_client import BulletClient
 
-from sim_bridge.cell.robot import (
-    PANDA_HOME_JOINTS,
-    TOOL_TIP_OFFSET,
-    InvalidTrajectory,
-    PandaRobot,
-    RobotConfig,
-)
+from sim_bridge.cell.robot import PandaRobot
+from sim_bridge.cell.robot_config import PANDA_HOME_JOINTS, TOOL_TIP_OFFSET, RobotConfig
+from sim_bridge.cell.trajectory import InvalidTrajectory
 
 pytestmark = pytest.mark.sim
 

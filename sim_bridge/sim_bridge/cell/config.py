@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sim_bridge.cell.camera import intrinsics_matrix
-from sim_bridge.cell.robot import RobotConfig
+from sim_bridge.cell.robot_config import RobotConfig
 from sqpd_core.cell import CellGeometry
 
 __all__ = ["DEFAULT_CAPTURE_JOINTS", "DEFAULT_HAND_TO_CAMERA", "CameraConfig", "CellConfig"]

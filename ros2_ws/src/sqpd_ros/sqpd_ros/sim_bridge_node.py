@@ -30,7 +30,8 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from sim_bridge.cell.config import CameraConfig, CellConfig
-from sim_bridge.cell.robot import InvalidTrajectory, RobotConfig
+from sim_bridge.cell.robot_config import RobotConfig
+from sim_bridge.cell.trajectory import InvalidTrajectory
 from sim_bridge.cell.world import SimWorld
 from sqpd_core import pointcloud2 as pc2
 from sqpd_core.geometry import pose_to_pos_quat
