@@ -26,6 +26,7 @@ from sqpd_core.dynamics.equivariance import (
     random_planar_transforms,
     transform_tuple,
 )
+from sqpd_core.dynamics.interface import ObjectSet, PushBatch
 from sqpd_core.dynamics.plots import plot_equivariance_study
 from sqpd_core.dynamics.sqpdnet import MLPDynamics, SQPDNet
 from sqpd_core.geometry import make_pose, rot_z, so3_exp, wrap_angle
@@ -110,6 +111,33 @@ def test_numerical_check_separates_sqpdnet_from_the_mlp(pool: list[PushTuple]) -
     assert sqpdnet["max_rotation_dev_rad"] <= 1e-4
     assert mlp["max_position_dev_m"] > 1e-2  # >> SQPD-Net's 1e-5 m
     assert mlp["max_yaw_dev_rad"] > 1e-3
+
+
+class _TurnsTransformedScenes:
+    """Not equivariant by a known amount: keeps the first scene (the untransformed one in
+    numerical_equivariance) and turns every object of the others by TURN about base z."""
+
+    name = "turns transformed scenes"
+    TURN = 0.1  # rad
+
+    def predict(self, poses: np.ndarray, objects: ObjectSet, push: PushBatch) -> np.ndarray:
+        del objects, push
+        out = poses.copy()
+        out[1:, :, :3, :3] = rot_z(self.TURN) @ poses[1:, :, :3, :3]
+        return out
+
+
+def test_numerical_check_measures_a_known_deviation_across_plus_minus_pi(
+    pool: list[PushTuple],
+) -> None:
+    """Every transformed prediction is off by exactly 0.1 rad of yaw, also where it crosses
+    ±pi (1000 random headings: ~16 of them land within 0.1 rad below pi), and by nothing else."""
+    result = numerical_equivariance(_TurnsTransformedScenes(), pool[:1], 1000,
+                                    rng=np.random.default_rng(2))
+    assert result["max_yaw_dev_rad"] == pytest.approx(0.1, abs=1e-9)
+    assert result["max_rotation_dev_rad"] == pytest.approx(0.1, abs=1e-9)
+    assert result["max_position_dev_m"] == pytest.approx(0.0, abs=1e-12)
+    assert result["max_base_motion_m"] == 0.0
 
 
 def test_study_sqpdnet_generalises_to_transformed_copies_and_the_mlp_does_not(
