@@ -1,1 +1,1 @@
-"""The simulated SQPD cell. This is the only package of the project that imports pybullet."""
+"""The simulated SQPD cell. The only package of the project that imports pybullet (via .quiet)."""

@@ -13,10 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
 
 from sim_bridge.cell.config import CellConfig
+from sim_bridge.quiet import connect_direct, pybullet
 from sqpd_core.dynamics.interface import ObjectSet, PushBatch
 from sqpd_core.geometry import matrix_to_quat, pose_from_pos_quat
 from sqpd_core.superquadrics import superquadric_mesh, superquadric_volume
@@ -55,7 +54,7 @@ class PyBulletDynamics:
                   yaw: float) -> np.ndarray:
         cell, cfg = self._cell, self._config
         distance = cell.geometry.push_distance
-        client = BulletClient(connection_mode=pybullet.DIRECT)
+        client = connect_direct()
         try:
             client.setGravity(0.0, 0.0, cell.gravity)
             client.setPhysicsEngineParameter(fixedTimeStep=cell.time_step,

@@ -16,14 +16,12 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import pybullet
-import pybullet_data
 import pytest
-from pybullet_utils.bullet_client import BulletClient
 
 from sim_bridge.cell.robot import PandaRobot
 from sim_bridge.cell.robot_config import PANDA_HOME_JOINTS, TOOL_TIP_OFFSET, RobotConfig
 from sim_bridge.cell.trajectory import InvalidTrajectory
+from sim_bridge.quiet import connect_direct, pybullet_data
 
 pytestmark = pytest.mark.sim
 
@@ -37,7 +35,7 @@ class MiniWorld:
     """Plane + Panda, stepped like SimWorld: apply_control(sim_time) before every step."""
 
     def __init__(self, config: RobotConfig | None = None) -> None:
-        self.client = BulletClient(pybullet.DIRECT)
+        self.client = connect_direct()
         self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
         self.client.setGravity(0.0, 0.0, -9.8)
         self.client.loadURDF("plane.urdf", basePosition=(0.0, 0.0, -0.8))
@@ -341,7 +339,7 @@ def test_robot_config_rejects_bad_values(changes: dict) -> None:
 
 
 def test_robot_rejects_names_not_in_the_urdf() -> None:
-    client = BulletClient(pybullet.DIRECT)
+    client = connect_direct()
     try:
         with pytest.raises(ValueError, match="base link"):
             PandaRobot(client, RobotConfig(arm_id="fr3"))

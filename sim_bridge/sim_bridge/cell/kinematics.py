@@ -8,10 +8,9 @@ determinism). Poses are (4, 4) float64 homogeneous transforms in the robot base 
 from __future__ import annotations
 
 import numpy as np
-import pybullet
 from numpy.typing import NDArray
-from pybullet_utils.bullet_client import BulletClient
 
+from sim_bridge.quiet import BulletClient, connect_direct, pybullet
 from sqpd_core.geometry.transforms import matrix_to_quat, pose_from_pos_quat
 
 __all__ = ["KinematicModel", "name_maps"]
@@ -45,7 +44,7 @@ class KinematicModel:
     def __init__(
         self, urdf: str, arm: list[int], hand: int, lower: FloatArray, upper: FloatArray
     ) -> None:
-        self._client = BulletClient(pybullet.DIRECT)
+        self._client = connect_direct()
         self._body = self._client.loadURDF(urdf, useFixedBase=True)
         self._arm = arm
         self._hand = hand

@@ -40,14 +40,12 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pybullet
-import pybullet_data
 from numpy.typing import ArrayLike, NDArray
-from pybullet_utils.bullet_client import BulletClient
 
 from sim_bridge.cell.kinematics import KinematicModel, name_maps
 from sim_bridge.cell.robot_config import MAX_GRIPPER_WIDTH, NUM_ARM_JOINTS, RobotConfig
 from sim_bridge.cell.trajectory import ActiveTrajectory, ValidatedTrajectory, validate_trajectory
+from sim_bridge.quiet import BulletClient, pybullet, pybullet_data
 from sqpd_core.geometry.transforms import invert_pose, make_pose, pose_from_pos_quat
 
 __all__ = ["PandaRobot"]

@@ -17,10 +17,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import pybullet
-import pybullet_data
 from numpy.typing import ArrayLike, NDArray
-from pybullet_utils.bullet_client import BulletClient
 
 from sim_bridge.cell.camera import (
     CameraFrame,
@@ -33,6 +30,7 @@ from sim_bridge.cell.camera import (
 )
 from sim_bridge.cell.config import CameraConfig, CellConfig
 from sim_bridge.cell.robot import PandaRobot
+from sim_bridge.quiet import BulletClient, connect_direct, pybullet, pybullet_data
 from sqpd_core.data.objects import ObjectSpec, ShapeClass, object_library
 from sqpd_core.geometry.transforms import make_pose, matrix_to_quat, pose_from_pos_quat, rot_z
 
@@ -80,7 +78,7 @@ class SimWorld:
     def __init__(self, config: CellConfig, camera: CameraConfig) -> None:
         self._config = config
         self._camera = camera
-        self._client = BulletClient(connection_mode=pybullet.DIRECT)
+        self._client = connect_direct()
         c = self._client
         c.setAdditionalSearchPath(pybullet_data.getDataPath())
         c.setGravity(0.0, 0.0, config.gravity)

@@ -21,7 +21,6 @@ tuple. A sequence ends early when no candidate succeeds.
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -249,13 +248,6 @@ def _schedule(progress: _Progress, in_flight: dict[int, int], window: int) -> It
             yield count, j, progress.sequence_of(count, j)
 
 
-def _silence_native_stdout() -> None:
-    """Worker initializer: PyBullet prints to fd 1 on every connect; keep it off the bar."""
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
-    os.close(devnull)
-
-
 def generate(out: Path, config: GenerateConfig, workers: int = 1,
              progress_bar: bool = True) -> GenerateReport:
     """Generate (or resume generating) a dataset into ``out``; see the module docstring."""
@@ -273,8 +265,8 @@ def generate(out: Path, config: GenerateConfig, workers: int = 1,
     in_flight: dict[int, int] = {}
     pending: dict[Future, tuple[int, int]] = {}
     context = get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                             initializer=_silence_native_stdout) as pool:
+    # The workers' PyBullet imports and connects are silenced at the source (sim_bridge.quiet).
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         while state.open_counts() or pending:
             for count, j, sequence in _schedule(state, in_flight, workers):
                 pending[pool.submit(simulate_sequence, config, sequence)] = (count, j)
