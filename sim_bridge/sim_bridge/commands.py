@@ -47,12 +47,15 @@ def _run_generate(args: argparse.Namespace) -> int:
                             seed=args.seed, pushes=args.pushes, store_cloud=not args.no_cloud)
     report = generate(args.out, config, workers=args.workers)
     rate = report.written / report.wall_time if report.wall_time > 0 else 0.0
+    from sqpd_core.provenance import run_record, write_json_atomic
+
     figures = {"out": str(args.out), "workers": args.workers, "written": report.written,
                "total": report.total, "sequences": report.sequences,
-               "wall_time_s": round(report.wall_time, 2), "tuples_per_s": round(rate, 3)}
+               "wall_time_s": round(report.wall_time, 2), "tuples_per_s": round(rate, 3),
+               "provenance": run_record(data={"out": args.out}, seed=args.seed)}
     print(json.dumps(figures))
     if args.json:
-        args.json.write_text(json.dumps(figures, indent=2))
+        write_json_atomic(args.json, figures)
     return 0
 
 

@@ -86,7 +86,7 @@ def utc_now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 
-def sha256_file(path: Path) -> str:
+def sha256_file(path: str | Path) -> str:
     """Hex SHA-256 of a file's bytes."""
     digest = hashlib.sha256()
     with Path(path).open("rb") as stream:
@@ -97,9 +97,9 @@ def sha256_file(path: Path) -> str:
 
 def run_record(
     *,
-    data: Mapping[str, Path],
+    data: Mapping[str, str | Path],
     seed: int | None,
-    checkpoints: Mapping[str, Path] | None = None,
+    checkpoints: Mapping[str, str | Path] | None = None,
     command: str | None = None,
 ) -> dict[str, Any]:
     """The provenance of one result.

@@ -185,3 +185,7 @@ def test_eval_equivariance_command(pool: list[PushTuple], tmp_path: Path) -> Non
     assert report["numerical"]["max_position_dev_m"] <= 1e-5
     assert set(report["study"]) == {"sqpdnet", "mlp"}
     assert (tmp_path / "out" / "equivariance.png").is_file()
+    record = report["provenance"]
+    assert record["seed"] == 0 and record["data"] == {"split": str(data.resolve())}
+    assert list(record["checkpoints"]) == ["sqpdnet"]  # the shipped one, for the numerical check
+    assert len(record["checkpoints"]["sqpdnet"]["sha256"]) == 64

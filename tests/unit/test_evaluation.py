@@ -8,11 +8,20 @@ about 360 deg.
 
 from __future__ import annotations
 
+import argparse
+import hashlib
+import json
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from sqpd_core.data.dataset import PushTuple
+from sqpd_core import provenance
+from sqpd_core.commands import register_eval
+from sqpd_core.data.dataset import PushTuple, save_tuple
 from sqpd_core.data.objects import ShapeClass
+from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_core.dynamics.evaluation import evaluate_model, evaluate_models, push_errors
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet, PushBatch
 from sqpd_core.dynamics.static import StaticModel
@@ -184,3 +193,41 @@ def test_evaluate_models_reports_every_model_on_the_same_tuples() -> None:
 def test_no_tuples_is_an_error() -> None:
     with pytest.raises(ValueError, match="no tuples"):
         evaluate_model(StaticModel(), [])
+
+
+def test_eval_dynamics_command_writes_its_provenance(tmp_path: Path) -> None:
+    data = tmp_path / "split"
+    save_tuple(data, ACROSS)
+    out = tmp_path / "out" / "eval.json"
+    parser = argparse.ArgumentParser()
+    register_eval(parser.add_subparsers())
+    args = parser.parse_args(["eval", "dynamics", "--data", str(data), "--models",
+                              "sqpdnet,static", "--json", str(out)])
+    assert args.func(args) == 0
+    report = json.loads(out.read_text())
+    assert report["models"]["static"]["rot_err_deg"] == pytest.approx(2.0, abs=1e-9)
+    record = report["provenance"]
+    checkpoint = shipped_checkpoint("sqpdnet")
+    assert record["checkpoints"] == {"sqpdnet": {
+        "path": str(checkpoint.resolve()),
+        "sha256": hashlib.sha256(checkpoint.read_bytes()).hexdigest()}}
+    assert record["data"] == {"split": str(data.resolve())}
+    assert record["seed"] is None and isinstance(record["command"], str)
+    assert record["git_commit"] is None or re.fullmatch(r"[0-9a-f]{40}", record["git_commit"])
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00", record["date"])
+    assert [p.name for p in out.parent.iterdir()] == ["eval.json"]  # no temporary file left
+
+
+def test_a_failed_write_keeps_the_old_result(tmp_path: Path,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "result.json"
+    provenance.write_json_atomic(path, {"figure": 1})
+
+    def crash(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("crash while writing")
+
+    monkeypatch.setattr(provenance.json, "dump", crash)
+    with pytest.raises(RuntimeError, match="crash"):
+        provenance.write_json_atomic(path, {"figure": 2})
+    assert json.loads(path.read_text()) == {"figure": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["result.json"]

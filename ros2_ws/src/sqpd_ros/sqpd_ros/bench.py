@@ -25,6 +25,7 @@ from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_core.dynamics.registry import is_learned
 from sqpd_core.geometry import pose_to_pos_quat, se2_pose
 from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates
+from sqpd_core.provenance import run_record
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays, superquadric_msg
 
@@ -140,4 +141,7 @@ def run_bench(config: BenchConfig) -> dict:
         os.killpg(server.pid, signal.SIGINT)
         server.wait(10)
     return {"predict_push": results,
-            "config": {**config.__dict__, "checkpoint": checkpoint, "cpu_count": os.cpu_count()}}
+            "config": {**config.__dict__, "checkpoint": checkpoint, "cpu_count": os.cpu_count()},
+            "scene_seeds": {name: k + h for name, (k, h, _) in CASES.items()},
+            "provenance": run_record(data={}, seed=None,
+                                     checkpoints={config.backend: checkpoint} if learned else {})}
