@@ -1,7 +1,8 @@
 """≥ 1000 generated malformed PredictPush requests, then a valid one, against a live server.
 
-Every malformed request must be answered with success=false and a non-empty message, and the
-server must still answer the valid request afterwards (it never dies).
+Every malformed request must be answered with success=false and a message that names the
+offending field (e.g. ``objects[2].e1``, ``actions row 7``), and the server must still answer the
+valid request afterwards (it never dies).
 """
 
 from __future__ import annotations
@@ -30,51 +31,68 @@ def _valid(rng: np.random.Generator) -> PredictPush.Request:
                                horizon=h, actions=actions.reshape(-1))
 
 
-def _corrupt(request: PredictPush.Request, kind: str, rng: np.random.Generator) -> None:
-    """Break ``request`` in place in the way named by ``kind``."""
-    obj = request.objects[int(rng.integers(len(request.objects)))]
+def _corrupt(request: PredictPush.Request, kind: str, rng: np.random.Generator) -> str:
+    """Break ``request`` in place in the way named by ``kind``; return the field name that the
+    refusal's message must contain (the names of the service's messages, see the README)."""
+    i = int(rng.integers(len(request.objects)))
+    obj = request.objects[i]
     bad_number = [np.nan, np.inf, -np.inf][int(rng.integers(3))]
     actions = np.asarray(request.actions)
     if kind == "nonfinite_pose":
         setattr(obj.pose.position, "xyz"[int(rng.integers(3))], bad_number)
-    elif kind == "nonfinite_quaternion":
+        return f"objects[{i}].pose.position"
+    if kind == "nonfinite_quaternion":
         setattr(obj.pose.orientation, "xyzw"[int(rng.integers(4))], bad_number)
-    elif kind == "nonfinite_shape":
+        return f"objects[{i}].pose.orientation"
+    if kind == "nonfinite_shape":
         if rng.random() < 0.5:
             obj.size[int(rng.integers(3))] = bad_number
-        else:
-            setattr(obj, ["e1", "e2"][int(rng.integers(2))], bad_number)
-    elif kind == "nonfinite_action":
-        actions[int(rng.integers(actions.size))] = bad_number
+            return f"objects[{i}].size"
+        name = ["e1", "e2"][int(rng.integers(2))]
+        setattr(obj, name, bad_number)
+        return f"objects[{i}].{name}"
+    if kind == "nonfinite_action":
+        j = int(rng.integers(actions.size))
+        actions[j] = bad_number
         request.actions = actions
-    elif kind == "bad_quaternion":
+        return f"actions row {j // 4}"
+    if kind == "bad_quaternion":
         scale = rng.choice([0.0, rng.uniform(0.0, 0.99), rng.uniform(1.01, 100.0)])
         q = obj.pose.orientation
         q.x, q.y, q.z, q.w = (v * scale for v in (q.x, q.y, q.z, q.w))
-    elif kind == "e_out_of_range":
+        return f"objects[{i}].pose.orientation"
+    if kind == "e_out_of_range":
         value = rng.choice([rng.uniform(-5.0, 0.19), rng.uniform(1.71, 10.0)])
-        setattr(obj, ["e1", "e2"][int(rng.integers(2))], float(value))
-    elif kind == "nonpositive_size":
+        name = ["e1", "e2"][int(rng.integers(2))]
+        setattr(obj, name, float(value))
+        return f"objects[{i}].{name}"
+    if kind == "nonpositive_size":
         obj.size[int(rng.integers(3))] = -rng.uniform(0.0, 0.1) if rng.random() < 0.8 else 0.0
-    elif kind == "wrong_action_length":
+        return f"objects[{i}].size"
+    if kind == "wrong_action_length":
         cut = int(rng.integers(1, 4 * request.horizon))
         request.actions = actions[:-cut] if cut < actions.size else actions[:0]
-    elif kind == "unknown_object_index":
+        return "actions"
+    if kind == "unknown_object_index":
         n = len(request.objects)
         rows = actions.reshape(-1, 4)
         rows[:, 0] = 0
-        rows[int(rng.integers(len(rows))), 0] = rng.choice([n, n + 7, -1, 0.5])
+        r = int(rng.integers(len(rows)))
+        rows[r, 0] = rng.choice([n, n + 7, -1, 0.5])
         request.action_frame = PredictPush.Request.OBJECT_RELATIVE
         request.actions = rows.reshape(-1)
-    elif kind == "huge_k":
+        return f"actions row {r}: object index"
+    if kind == "huge_k":
         request.horizon = 1
         request.actions = np.zeros(4 * (MAX_ROWS + int(rng.integers(1, 10**5))))
-    elif kind == "bad_action_frame":
+        return "K*H"
+    if kind == "bad_action_frame":
         request.action_frame = int(rng.integers(2, 256))
-    elif kind == "empty_scene":
+        return "action_frame"
+    if kind == "empty_scene":
         request.objects = []
-    else:
-        raise AssertionError(kind)
+        return "objects"
+    raise AssertionError(kind)
 
 
 KINDS = ["nonfinite_pose", "nonfinite_quaternion", "nonfinite_shape", "nonfinite_action",
@@ -93,10 +111,10 @@ def test_malformed_requests_are_answered_and_the_server_keeps_serving(launch, ro
     for i in range(1020):
         kind = KINDS[i % len(KINDS)]
         request = _valid(rng)
-        _corrupt(request, kind, rng)
+        field = _corrupt(request, kind, rng)
         response = ros.call(client, request)
-        if response.success or not response.message:
-            failures.append((kind, response.message))
+        if response.success or field not in response.message:
+            failures.append((kind, field, response.message))
     assert failures == []
     assert server.alive()
     valid = _valid(rng)
