@@ -23,6 +23,7 @@ orientation (4.83 deg) is within about 1 % of no-motion's and no ordering is cla
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -89,13 +90,18 @@ def test_shipped_checkpoints_carry_their_provenance(model: str) -> None:
     assert provenance["seed"] == 1 and provenance["num_train_tuples"] == 12000
 
 
-def test_the_recorded_figures_are_of_this_split(recorded: dict, tuples: list) -> None:
-    assert Path(recorded["data"]).name == SPLIT.name
+def test_the_recorded_figures_are_of_this_split_and_these_checkpoints(recorded: dict,
+                                                                     tuples: list) -> None:
+    provenance = recorded["provenance"]
+    assert Path(provenance["data"]["split"]).name == SPLIT.name
     assert recorded["num_tuples"] == len(tuples)
     assert set(recorded["models"]) == {"sqpdnet", "mlp", "static"}
     counts = {str(n): 50 * n for n in range(1, 5)}  # objects per count: 50 tuples of n objects
     for entry in recorded["models"].values():
         assert {n: s["count"] for n, s in entry["by_num_objects"].items()} == counts
+    for model in ("sqpdnet", "mlp"):  # a re-trained checkpoint needs re-recorded figures
+        digest = hashlib.sha256(shipped_checkpoint(model).read_bytes()).hexdigest()
+        assert provenance["checkpoints"][model]["sha256"] == digest, model
 
 
 def _figures(entry: dict, metric: str) -> dict[str, float]:
