@@ -162,7 +162,9 @@ def _draw_panel(ax: Axes, item: PushTuple, predictions: Mapping[str, NDArray[np.
     ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
            aspect="equal", xlabel="x [m] (robot base frame)", ylabel="y [m] (robot base frame)",
            title=f"{item.num_objects} object{'s' * (item.num_objects > 1)}: sequence "
-                 f"{int(item.sequence)}, push {int(item.step)}")
+                 f"{int(item.sequence)}, push {int(item.step)}\npush point "
+                 f"{100.0 * (float(item.push_start[2]) - float(item.table_z)):.1f} cm above "
+                 "the table top")
     ax.grid(True, alpha=0.25)
 
 
