@@ -23,3 +23,19 @@ unit: setup  ## only the fast unit tests of sqpd_core
 
 clean:  ## remove build outputs (keeps .venv)
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log .pytest_cache .ruff_cache
+
+# Mutation testing, not part of CI: mutmut 3 (requirements/mutation.txt, installed here when
+# missing) over sqpd_core/sqpd_core/dynamics and geometry, with the fast unit tests chosen in
+# pyproject.toml [tool.mutmut], which says why it runs in .mutation/; mutants and results stay in
+# .mutation/mutants/ (re-runs reuse them). MUTANTS narrows the run to mutant names (fnmatch), e.g.
+# make mutation MUTANTS='sqpd_core.dynamics.rollout.*'; MUTMUT_CHILDREN sets the worker count.
+MUTATION_DIR := .mutation
+MUTMUT_CHILDREN ?= 2
+.PHONY: mutation
+mutation:  ## mutmut over sqpd_core dynamics + geometry (slow, not in CI; MUTANTS='glob' narrows)
+	@$(ENV) { python -c "import mutmut" 2>/dev/null || pip install -r requirements/mutation.txt; }
+	@mkdir -p $(MUTATION_DIR) && ln -sfn ../sqpd_core $(MUTATION_DIR)/src && \
+	  for p in pyproject.toml tests docs; do ln -sfn ../$$p $(MUTATION_DIR)/$$p; done
+	@$(ENV) cd $(MUTATION_DIR) && \
+	  { OMP_NUM_THREADS=1 mutmut run --max-children $(MUTMUT_CHILDREN) $(MUTANTS); rc=$$?; \
+	    mutmut results; exit $$rc; }
