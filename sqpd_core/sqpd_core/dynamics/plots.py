@@ -68,24 +68,25 @@ def plot_loss_curves(
     Returns:
         ``path``.
     """
-    form = "1 − cos(Δθ error)" if orientation_loss == "cosine" else "(1 − cos(Δθ error))²"
-    panels: tuple[tuple[str, Callable[[NDArray[np.float64]], NDArray[np.float64]], str, str],
-                  ...] = (
-        ("loss", np.asarray, "total loss [m² + w · unitless]",
-         f"|Δxy error|² [m²] + {orientation_weight:g} · {form}"),
+    form = "(1 − cos Δθ error)" if orientation_loss == "cosine" else "(1 − cos Δθ error)²"
+    panels: tuple[tuple[str, Callable[[NDArray[np.float64]], NDArray[np.float64]], str, str,
+                        str], ...] = (
+        ("loss", np.asarray, "total loss (position m², orientation unitless)",
+         f"total: |Δxy error|² + {orientation_weight:g} · {form}", "log"),
         ("position", lambda m2: 100.0 * np.sqrt(m2), "RMS position error [cm]",
-         "position term (√ of the mean |Δxy error|²)"),
-        ("orientation", np.asarray, "orientation term [unitless]", f"mean {form}"),
+         "position term, as √(mean |Δxy error|²)", "linear"),
+        ("orientation", np.asarray, "orientation term [unitless]", f"orientation: mean {form}",
+         "log"),
     )
     figure = _new_figure(13.5, 4.2)
     epochs = [h["epoch"] for h in history]
-    for column, (key, convert, ylabel, panel_title) in enumerate(panels):
+    for column, (key, convert, ylabel, panel_title, scale) in enumerate(panels):
         ax = figure.add_subplot(1, 3, column + 1)
         for split, label in (("train", "train"), ("val", "validation")):
             values = np.array([h[f"{split}_{key}"] for h in history], dtype=np.float64)
             ax.plot(epochs, convert(values), marker="." if len(epochs) < 30 else None,
                     label=label)
-        ax.set(xlabel="epoch [passes over the training split]", ylabel=ylabel, yscale="log",
+        ax.set(xlabel="epoch [passes over the training split]", ylabel=ylabel, yscale=scale,
                title=panel_title)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()

@@ -226,8 +226,12 @@ def _train(
     }
     write_json_atomic(out_dir / LOG_FILE, log)
     if history:
-        plot_loss_curves(out_dir / CURVE_FILE, history, f"{config.model} push dynamics",
-                         orientation_weight=config.orientation_weight)
+        plot_loss_curves(out_dir / CURVE_FILE, history,
+                         f"{config.model} push dynamics: train on {Path(train_dir).name} "
+                         f"({train_set.num_scenes} tuples), validate on {Path(val_dir).name} "
+                         f"({val_set.num_scenes} tuples)",
+                         orientation_weight=config.orientation_weight,
+                         orientation_loss=config.orientation_loss)
     return log
 
 
