@@ -129,8 +129,8 @@ class CloudBuffer:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fields", tuple(self.fields))
-        if not isinstance(self.data, bytes):
-            object.__setattr__(self, "data", bytes(self.data))
+        # Any bytes-like ``data`` becomes bytes; for a bytes object ``bytes(data)`` is the object.
+        object.__setattr__(self, "data", bytes(self.data))
         object.__setattr__(self, "is_bigendian", bool(self.is_bigendian))
         object.__setattr__(self, "is_dense", bool(self.is_dense))
         for attr in ("height", "width", "point_step", "row_step"):

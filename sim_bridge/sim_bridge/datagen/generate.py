@@ -174,10 +174,13 @@ def simulate_sequence(config: GenerateConfig, sequence: int) -> list[PushTuple]:
             out.append(PushTuple(
                 names=names, shape_class=shape_class, sizes=sizes, e1=e1, e2=e2,
                 poses_before=before, poses_after=world.object_poses(),
-                push_start=candidates.start[pushed], push_yaw=np.float64(candidates.yaw[pushed]),
-                push_distance=np.float64(sampler.push_distance),
-                table_z=np.float64(cell.geometry.table_z), cloud=cloud, cloud_labels=labels,
-                seed=np.int64(config.seed), sequence=np.int64(sequence), step=np.int64(step)))
+                push_start=candidates.start[pushed],
+                push_yaw=np.array(candidates.yaw[pushed], dtype=np.float64),
+                push_distance=np.array(sampler.push_distance, dtype=np.float64),
+                table_z=np.array(cell.geometry.table_z, dtype=np.float64), cloud=cloud,
+                cloud_labels=labels, seed=np.array(config.seed, dtype=np.int64),
+                sequence=np.array(sequence, dtype=np.int64),
+                step=np.array(step, dtype=np.int64)))
     return out
 
 
@@ -239,7 +242,8 @@ def _check_or_write_arguments(out: Path, config: GenerateConfig) -> None:
         path.write_text(json.dumps(arguments, indent=2))
 
 
-def _schedule(progress: _Progress, in_flight: dict[int, int], window: int) -> Iterator[tuple]:
+def _schedule(progress: _Progress, in_flight: dict[int, int],
+              window: int) -> Iterator[tuple[int, int, int]]:
     """Next (count, j, sequence) jobs to start, round-robin over counts still below quota."""
     for count in progress.open_counts():
         while in_flight.get(count, 0) < window:
@@ -263,7 +267,7 @@ def generate(out: Path, config: GenerateConfig, workers: int = 1,
     sequences = 0
     results: dict[int, dict[int, list[PushTuple]]] = {c: {} for c in config.counts}
     in_flight: dict[int, int] = {}
-    pending: dict[Future, tuple[int, int]] = {}
+    pending: dict[Future[list[PushTuple]], tuple[int, int]] = {}
     context = get_context("spawn")
     # The workers' PyBullet imports and connects are silenced at the source (sim_bridge.quiet).
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:

@@ -83,8 +83,8 @@ def object_library(object_set: str) -> list[ObjectSpec]:
     if object_set not in OBJECT_SETS:
         raise ValueError(f"object_set must be one of {OBJECT_SETS}, got {object_set!r}")
     boxes = [ObjectSpec(f"box_{object_set}_{i}", ShapeClass.BOX,
-                        tuple(v / 100.0 for v in dims))
-             for i, dims in enumerate(_BOXES_CM[object_set])]
+                        (x / 100.0, y / 100.0, z / 100.0))
+             for i, (x, y, z) in enumerate(_BOXES_CM[object_set])]
     cylinders = [ObjectSpec(f"cylinder_{object_set}_{i}", ShapeClass.CYLINDER,
                             (2 * r / 100.0, 2 * r / 100.0, h / 100.0))
                  for i, (r, h) in enumerate(_CYLINDERS_CM[object_set])]

@@ -7,6 +7,7 @@ height threshold above the (known, calibrated) table plane, then resample to a f
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import overload
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -45,6 +46,16 @@ def workspace_mask(points: np.ndarray, config: PreprocessConfig) -> np.ndarray:
     return inside_xy & above & below & np.isfinite(points).all(axis=1)
 
 
+@overload
+def resample(points: np.ndarray, labels: np.ndarray, num_points: int,
+             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@overload
+def resample(points: np.ndarray, labels: None, num_points: int,
+             rng: np.random.Generator) -> tuple[np.ndarray, None]: ...
+
+
 def resample(points: np.ndarray, labels: np.ndarray | None, num_points: int,
              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:
     """Resample a cloud to exactly ``num_points``.
@@ -77,6 +88,16 @@ def resample(points: np.ndarray, labels: np.ndarray | None, num_points: int,
         if lab is not None:
             lab = np.concatenate([lab, lab[neighbour]])
     return pts, lab
+
+
+@overload
+def preprocess_cloud(points: np.ndarray, labels: np.ndarray, config: PreprocessConfig,
+                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@overload
+def preprocess_cloud(points: np.ndarray, labels: None, config: PreprocessConfig,
+                     rng: np.random.Generator) -> tuple[np.ndarray, None]: ...
 
 
 def preprocess_cloud(points: np.ndarray, labels: np.ndarray | None, config: PreprocessConfig,

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.special import beta
 
 EXPONENT_MIN: Final[float] = 0.2
@@ -74,7 +75,9 @@ class Superquadric:
         object.__setattr__(self, "e2", float(e2))
 
 
-def validate_parameters(size, e1, e2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def validate_parameters(
+    size: ArrayLike, e1: ArrayLike, e2: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Validate and convert superquadric parameters.
 
     Args:
@@ -103,7 +106,7 @@ def validate_parameters(size, e1, e2) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return size, exponents[0], exponents[1]
 
 
-def _as_points(points, name: str) -> np.ndarray:
+def _as_points(points: ArrayLike, name: str) -> np.ndarray:
     """Convert ``points`` to a finite float64 array of shape (..., 3) or raise ValueError."""
     points = np.asarray(points, dtype=np.float64)
     if points.ndim == 0 or points.shape[-1] != 3:
@@ -113,7 +116,7 @@ def _as_points(points, name: str) -> np.ndarray:
     return points
 
 
-def _as_pose(pose) -> tuple[np.ndarray, np.ndarray]:
+def _as_pose(pose: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Validate a rigid transform and split it.
 
     Args:
@@ -142,14 +145,14 @@ def _as_pose(pose) -> tuple[np.ndarray, np.ndarray]:
     return rotation, pose[..., :3, 3]
 
 
-def _as_single_pose(pose) -> tuple[np.ndarray, np.ndarray]:
+def _as_single_pose(pose: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_as_pose` for exactly one (4, 4) transform: returns R (3, 3) and t (3,) [m]."""
     if np.shape(pose) != (4, 4):
         raise ValueError(f"pose must have shape (4, 4), got shape {np.shape(pose)}")
     return _as_pose(pose)
 
 
-def _to_body(points: np.ndarray, pose) -> np.ndarray:
+def _to_body(points: np.ndarray, pose: ArrayLike | None) -> np.ndarray:
     """Map base-frame points (..., 3) [m] into the body frame by ``pose^-1`` (identity if None)."""
     if pose is None:
         return points
@@ -183,7 +186,9 @@ def _unit_implicit(q: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
     return xy ** (e2 / e1) + absq[..., 2] ** (2.0 / e1)
 
 
-def implicit_function(points, size, e1, e2, pose=None) -> np.ndarray:
+def implicit_function(
+    points: ArrayLike, size: ArrayLike, e1: ArrayLike, e2: ArrayLike, pose: ArrayLike | None = None
+) -> np.ndarray:
     """Superquadric implicit function f (1 on the surface, < 1 inside, > 1 outside).
 
     Args:
@@ -208,7 +213,9 @@ def implicit_function(points, size, e1, e2, pose=None) -> np.ndarray:
         return s ** (2.0 / e1) * _unit_implicit(q, e1, e2)
 
 
-def signed_radial_distance(points, size, e1, e2, pose=None) -> np.ndarray:
+def signed_radial_distance(
+    points: ArrayLike, size: ArrayLike, e1: ArrayLike, e2: ArrayLike, pose: ArrayLike | None = None
+) -> np.ndarray:
     """Signed radial distance: ``||x - x_s||``, negative inside, ``x_s`` the surface point on the
     ray from the centre through ``x``.
 
@@ -240,7 +247,9 @@ def signed_radial_distance(points, size, e1, e2, pose=None) -> np.ndarray:
     return ray_length * (s * root - 1.0)
 
 
-def radial_distance(points, size, e1, e2, pose=None) -> np.ndarray:
+def radial_distance(
+    points: ArrayLike, size: ArrayLike, e1: ArrayLike, e2: ArrayLike, pose: ArrayLike | None = None
+) -> np.ndarray:
     """Radial distance ``||x|| |1 - f(x)^(-e1/2)|`` to the superquadric surface (eq. 8).
 
     The absolute value of :func:`signed_radial_distance`; ``min(a)`` at the centre.
@@ -262,7 +271,13 @@ def radial_distance(points, size, e1, e2, pose=None) -> np.ndarray:
     return np.abs(signed_radial_distance(points, size, e1, e2, pose))
 
 
-def surface_point_along_ray(directions, size, e1, e2, pose=None) -> np.ndarray:
+def surface_point_along_ray(
+    directions: ArrayLike,
+    size: ArrayLike,
+    e1: ArrayLike,
+    e2: ArrayLike,
+    pose: ArrayLike | None = None,
+) -> np.ndarray:
     """Point where the ray from the SQ centre along each direction meets the surface.
 
     Closed form ``x_s = x f(x)^(-e1/2)``; this is the surface point the radial distance measures.
@@ -284,11 +299,11 @@ def surface_point_along_ray(directions, size, e1, e2, pose=None) -> np.ndarray:
         ValueError: on invalid parameters or pose, or a zero or non-finite direction.
     """
     size, e1, e2 = validate_parameters(size, e1, e2)
-    directions = _as_points(directions, "directions")
+    body_directions = _as_points(directions, "directions")
     if pose is not None:
         rotation, translation = _as_pose(pose)
-        directions = (directions[..., None, :] @ rotation)[..., 0, :]
-    s, q, zero = _scaled(directions, size)
+        body_directions = (body_directions[..., None, :] @ rotation)[..., 0, :]
+    s, q, zero = _scaled(body_directions, size)
     if np.any(zero):
         raise ValueError("directions must be non-zero")
     surface = q * size / (_unit_implicit(q, e1, e2) ** (e1 / 2.0))[..., None]
@@ -297,7 +312,9 @@ def surface_point_along_ray(directions, size, e1, e2, pose=None) -> np.ndarray:
     return (rotation @ surface[..., None])[..., 0] + translation
 
 
-def surface_normal(points, size, e1, e2, pose=None) -> np.ndarray:
+def surface_normal(
+    points: ArrayLike, size: ArrayLike, e1: ArrayLike, e2: ArrayLike, pose: ArrayLike | None = None
+) -> np.ndarray:
     """Outward unit normal of the level set of f through each point, ``grad f / ||grad f||``.
 
     For points on the surface this is the surface normal. Level sets are scaled copies of the
@@ -342,7 +359,7 @@ def surface_normal(points, size, e1, e2, pose=None) -> np.ndarray:
     return (rotation @ normal[..., None])[..., 0]
 
 
-def superquadric_volume(size, e1, e2) -> np.ndarray:
+def superquadric_volume(size: ArrayLike, e1: ArrayLike, e2: ArrayLike) -> np.ndarray:
     """Analytic volume ``2 a1 a2 a3 e1 e2 B(e1/2 + 1, e1) B(e2/2, e2/2)`` (B: beta function).
 
     Args:

@@ -13,6 +13,7 @@ linearly independent rays, hence their images are never collinear, and the sign 
 """
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from sqpd_core.superquadrics.functions import (
     _as_single_pose,
@@ -51,7 +52,9 @@ def _box_lattice(resolution: int) -> tuple[np.ndarray, np.ndarray]:
     return grid[on_boundary], np.concatenate(quads)
 
 
-def superquadric_mesh(size, e1, e2, resolution: int, pose=None) -> tuple[np.ndarray, np.ndarray]:
+def superquadric_mesh(
+    size: ArrayLike, e1: ArrayLike, e2: ArrayLike, resolution: int, pose: ArrayLike | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Triangle mesh of a superquadric surface (closed, watertight, outward normals).
 
     Every vertex lies on the surface (``f = 1`` to rounding); each lattice quad is split along its

@@ -20,6 +20,7 @@ parameters (eta, omega), nothing clusters at edges, corners or poles.
 """
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from sqpd_core.superquadrics.functions import (
     _as_single_pose,
@@ -31,7 +32,8 @@ from sqpd_core.superquadrics.mesh import superquadric_mesh
 
 
 def _area_stretch(
-    candidates: np.ndarray, triangle_normals: np.ndarray, size, e1, e2
+    candidates: np.ndarray, triangle_normals: np.ndarray, size: ArrayLike, e1: ArrayLike,
+    e2: ArrayLike
 ) -> tuple[np.ndarray, np.ndarray]:
     """Project candidates radially onto the surface and return the area stretch J.
 
@@ -53,7 +55,9 @@ def _area_stretch(
     return surface, ratio**2 * cos_triangle / cos_surface
 
 
-def _sample_body(size, e1, e2, n: int, rng: np.random.Generator, resolution: int) -> np.ndarray:
+def _sample_body(
+    size: ArrayLike, e1: ArrayLike, e2: ArrayLike, n: int, rng: np.random.Generator, resolution: int
+) -> np.ndarray:
     """Area-uniform surface samples, (n, 3) float64 [m], body frame (see module docstring)."""
     vertices, faces = superquadric_mesh(size, e1, e2, resolution)
     triangles = vertices[faces]
@@ -91,7 +95,15 @@ def _sample_body(size, e1, e2, n: int, rng: np.random.Generator, resolution: int
     return np.concatenate(accepted)[:n]
 
 
-def _checked(size, e1, e2, n, rng, resolution, pose) -> tuple:
+def _checked(
+    size: ArrayLike,
+    e1: ArrayLike,
+    e2: ArrayLike,
+    n: object,
+    rng: object,
+    resolution: object,
+    pose: ArrayLike | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
     """Validate sampling arguments.
 
     Returns:
@@ -110,7 +122,14 @@ def _checked(size, e1, e2, n, rng, resolution, pose) -> tuple:
 
 
 def sample_surface(
-    size, e1, e2, n: int, rng: np.random.Generator, *, pose=None, resolution: int = 32
+    size: ArrayLike,
+    e1: ArrayLike,
+    e2: ArrayLike,
+    n: int,
+    rng: np.random.Generator,
+    *,
+    pose: ArrayLike | None = None,
+    resolution: int = 32,
 ) -> np.ndarray:
     """Draw points on the superquadric surface, uniformly distributed by surface area.
 
@@ -141,7 +160,14 @@ def sample_surface(
 
 
 def sample_surface_normals(
-    size, e1, e2, n: int, rng: np.random.Generator, *, pose=None, resolution: int = 32
+    size: ArrayLike,
+    e1: ArrayLike,
+    e2: ArrayLike,
+    n: int,
+    rng: np.random.Generator,
+    *,
+    pose: ArrayLike | None = None,
+    resolution: int = 32,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Draw area-uniform surface points together with their outward unit normals.
 
