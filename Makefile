@@ -3,7 +3,7 @@ SHELL := /bin/bash
 .DEFAULT_GOAL := help
 ENV := source env.sh &&
 
-.PHONY: help setup test lint unit clean
+.PHONY: help setup test lint typecheck unit clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
@@ -14,8 +14,11 @@ setup:  ## create .venv, install pinned deps, build ros2_ws (idempotent; fast wh
 lint: setup  ## ruff over the whole repository
 	@$(ENV) ruff check .
 
-test: setup  ## lint + the whole pytest suite (unit, sim, ROS over real Fast DDS)
-	@$(ENV) ruff check . && { python -m pytest $(PYTEST_ARGS); rc=$$?; \
+typecheck: setup  ## mypy over sqpd_core and sim_bridge (configured in pyproject.toml)
+	@$(ENV) mypy
+
+test: setup  ## lint + type check + the whole pytest suite (unit, sim, ROS over real Fast DDS)
+	@$(ENV) ruff check . && mypy && { python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; fi; exit $$rc; }
 
 unit: setup  ## only the fast unit tests of sqpd_core
