@@ -169,7 +169,7 @@ def _run_eval_equivariance(args: argparse.Namespace) -> int:
         numerical_equivariance,
     )
     from sqpd_core.dynamics.plots import plot_equivariance_study
-    from sqpd_core.dynamics.sqpdnet import build_net, load_model
+    from sqpd_core.dynamics.sqpdnet import LearnedDynamics, PushDynamicsNet, build_net, load_model
     from sqpd_core.provenance import run_record, write_json_atomic
 
     started = time.perf_counter()
@@ -182,6 +182,7 @@ def _run_eval_equivariance(args: argparse.Namespace) -> int:
     picked = rng.choice(len(tuples), size=min(args.scenes, len(tuples)), replace=False)
     scenes = [tuples[i] for i in sorted(picked)]
     checkpoint = None if args.untrained else args.checkpoint or shipped_checkpoint("sqpdnet")
+    model: PushDynamicsNet | LearnedDynamics
     if checkpoint is None:
         with torch.random.fork_rng():
             torch.manual_seed(args.seed)

@@ -46,7 +46,7 @@ def _draw_heights(ax: Axes, heights_mm: NDArray[np.float64], labels: NDArray[np.
                   margin_mm: float) -> None:
     """Histogram of the kept points' heights above the table top ((M,) float64 [mm]) in the
     lowest ``_HEIGHT_RANGE_MM``, table (label 0) and object points stacked, with the cut."""
-    bins = np.linspace(0.0, _HEIGHT_RANGE_MM, 41)
+    bins = np.linspace(0.0, _HEIGHT_RANGE_MM, 41).tolist()
     ax.hist([heights_mm[labels == 0], heights_mm[labels > 0]], bins=bins, stacked=True,
             color=["black", "tab:blue"], label=["label 0 (table)", "objects"])
     ax.axvline(margin_mm, color="tab:red", linestyle="--",
@@ -81,7 +81,8 @@ def plot_capture(frame: CameraFrame, cell: CellConfig, path: Path, rng: np.rando
                  label="depth along the optical axis [m] (white: no valid depth)")
     axes[0, 0].set(xlabel="u [px]", ylabel="v [px]",
                    title=f"depth image ({frame.depth.shape[1]} x {frame.depth.shape[0]} px)")
-    label_colours = ListedColormap(["0.85", *plt.get_cmap("tab10").colors[1:]])
+    grey = np.array([[0.85, 0.85, 0.85, 1.0]])  # RGBA of label 0
+    label_colours = ListedColormap(np.vstack([grey, plt.get_cmap("tab10")(np.arange(1, 10))]))
     axes[0, 1].imshow(frame.labels, cmap=label_colours, vmin=0, vmax=9,
                       interpolation="nearest")
     axes[0, 1].set(xlabel="u [px]", ylabel="v [px]",

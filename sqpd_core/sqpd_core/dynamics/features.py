@@ -346,9 +346,10 @@ def encode_scene(
                                    (k, n, n, 6))
         action = np.broadcast_to(np.concatenate([start - lift, direction], axis=-1)[:, None],
                                  (k, n, ACTION_DIM))
-    shape = np.broadcast_to(np.concatenate([aligned.sizes, exponents], axis=-1)[:, None],
-                            (k, n, n, 5))
-    columns = np.concatenate([np.ones((k, n, n, 1)), position, rotation, shape], axis=-1)
+    shape_entries = np.broadcast_to(
+        np.concatenate([aligned.sizes, exponents], axis=-1)[:, None], (k, n, n, 5))
+    columns = np.concatenate([np.ones((k, n, n, 1)), position, rotation, shape_entries],
+                             axis=-1)
     pair_valid = valid[:, :, None] & valid[:, None, :]
     columns = np.where(pair_valid[..., None], columns, 0.0)
     action = np.where(valid[..., None], action, 0.0)

@@ -28,8 +28,8 @@ __all__ = ["footprint", "plot_equivariance_study", "plot_loss_curves", "plot_pre
 
 #: Drawing styles of the prediction strip: before (filled grey), ground truth after (black),
 #: the push (red arrow) and one (colour, dash) per model, none of them grey, black or red.
-_BEFORE = {"facecolor": "0.82", "edgecolor": "0.55", "linewidth": 1.0}
-_GROUND_TRUTH = {"fill": False, "edgecolor": "black", "linewidth": 2.2}
+_BEFORE: dict[str, Any] = {"facecolor": "0.82", "edgecolor": "0.55", "linewidth": 1.0}
+_GROUND_TRUTH: dict[str, Any] = {"fill": False, "edgecolor": "black", "linewidth": 2.2}
 _PUSH_COLOUR = "tab:red"
 _MODEL_STYLES = (("tab:blue", (0, (5, 2))), ("tab:orange", (0, (6, 2, 1, 2))),
                  ("tab:green", (0, (1, 1.5))), ("tab:purple", (0, (3, 1, 1, 1, 1, 1))),

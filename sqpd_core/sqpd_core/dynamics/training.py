@@ -289,7 +289,7 @@ def _train_epoch(
 
 
 def _validation_loss(
-    net: torch.nn.Module, normalization: Normalization, dataset: PushSampleDataset,
+    net: PushDynamicsNet, normalization: Normalization, dataset: PushSampleDataset,
     config: TrainConfig,
 ) -> dict[str, float]:
     """Mean losses over a whole split, computed afresh (no state carried between calls)."""
