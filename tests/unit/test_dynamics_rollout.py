@@ -21,11 +21,12 @@ from sqpd_core.dynamics import (
     PushBatch,
     RequestError,
     create_backend,
+    flat_poses,
     parse_request,
     rollout,
 )
 from sqpd_core.dynamics.rollout import E_RANGE, QUAT_NORM_TOL
-from sqpd_core.geometry import quat_to_matrix
+from sqpd_core.geometry import make_pose, quat_to_matrix, rot_z
 
 LIMITS = {"table_z": 0.5, "max_objects": 8, "max_rows": 1000}
 OBJECT_FIELDS = ("positions", "quaternions", "sizes", "e1", "e2")
@@ -53,8 +54,9 @@ def _parse(n: int = 2, **changes):
     return parse_request(*fields.values(), **LIMITS)
 
 
-def _rejects(match: str, n: int = 2, **changes) -> None:
-    with pytest.raises(RequestError, match=re.escape(match)):
+def _rejects(start: str, n: int = 2, **changes) -> None:
+    """The request is refused with a message that *starts* with ``start`` (the field first)."""
+    with pytest.raises(RequestError, match="^" + re.escape(start)):
         _parse(n, **changes)
 
 
@@ -70,7 +72,8 @@ def _with(field: str, index: tuple, value: float, n: int = 2) -> np.ndarray:
 @pytest.mark.parametrize("name", ["e1", "e2"])
 @pytest.mark.parametrize("value", [0.2 - 1e-9, 0.1, 0.0, -0.5, 1.7 + 1e-9, 1.71, 2.0, 5.0, 10.0])
 def test_exponents_outside_the_range_are_rejected(name: str, value: float) -> None:
-    _rejects(f"objects[1].{name} = {value:.6g} is outside", **{name: _with(name, 1, value)})
+    _rejects(f"objects[1].{name} = {value:.6g} is outside [0.2, 1.7]",
+             **{name: _with(name, 1, value)})
 
 
 @pytest.mark.parametrize("name", ["e1", "e2"])
@@ -147,7 +150,7 @@ def test_action_lengths_that_are_not_whole_sequences_are_rejected(horizon: int,
 
 
 def test_empty_actions_are_rejected() -> None:
-    _rejects("actions is empty", actions=np.zeros(0))
+    _rejects("actions is empty; send K*H rows of 4 numbers", actions=np.zeros(0))
 
 
 @pytest.mark.parametrize("horizon", [1, 4])
@@ -220,7 +223,7 @@ def test_scenes_up_to_max_objects_are_accepted_and_larger_or_empty_rejected() ->
     assert _parse(limit).objects.num_objects == limit
     assert _parse(1).objects.num_objects == 1
     _rejects(f"objects: {limit + 1} objects exceed the limit of {limit}", limit + 1)
-    _rejects("objects: the scene is empty", 0)
+    _rejects("objects: the scene is empty; send at least one object", 0)
 
 
 def test_the_table_height_travels_with_the_scene() -> None:
@@ -283,7 +286,7 @@ def test_any_valid_request_parses(fields: dict) -> None:
 
 @st.composite
 def corrupted_requests(draw) -> tuple[dict, str]:
-    """A valid request with exactly one field broken, and the name its refusal must carry."""
+    """A valid request with exactly one field broken, and the name its refusal must start with."""
     fields = draw(valid_requests())
     n = len(fields["positions"])
     i = draw(st.integers(0, n - 1))
@@ -355,7 +358,7 @@ def test_any_single_field_corruption_is_refused_naming_the_field(case: tuple[dic
     fields, name = case
     with pytest.raises(RequestError) as refusal:
         parse_request(*fields.values(), **LIMITS)
-    assert name in str(refusal.value)
+    assert str(refusal.value).startswith(name), (name, str(refusal.value))
 
 
 # --- rollouts ----------------------------------------------------------------------------------
@@ -405,6 +408,40 @@ def test_object_relative_start_is_behind_the_object_along_an_oblique_yaw() -> No
     rollout(_Recorder(), request)
     expected = [0.1 - standoff * np.cos(yaw), 0.0 - standoff * np.sin(yaw), 0.5 + height]
     np.testing.assert_allclose(starts[0], [expected], atol=1e-15)
+
+
+def test_absolute_rows_are_the_pushes_and_the_model_sees_the_scene() -> None:
+    rows = np.array([[0.3, -0.1, 0.52, 0.4], [0.2, 0.05, 0.53, -2.0],
+                     [0.35, 0.0, 0.51, 3.0], [0.1, 0.1, 0.55, 1.0]])
+    request = _parse(horizon=2, actions=rows.reshape(-1))
+    calls = []
+
+    class _Recorder(_SlideAlongPush):
+        def predict(self, poses, objects, push):
+            calls.append((objects, push.start.copy(), push.yaw.copy()))
+            return super().predict(poses, objects, push)
+
+    poses = rollout(_Recorder(), request)
+    assert len(calls) == 2  # one batched call per step
+    for step, (objects, start, yaw) in enumerate(calls):
+        assert objects is request.objects
+        np.testing.assert_array_equal(start, rows.reshape(2, 2, 4)[:, step, :3])
+        np.testing.assert_array_equal(yaw, rows.reshape(2, 2, 4)[:, step, 3])
+    # every object slid 1 cm along each push of its sequence
+    slide = 0.01 * np.stack([np.cos(rows[:, 3]), np.sin(rows[:, 3])], axis=1).reshape(2, 2, 2)
+    np.testing.assert_allclose(poses[:, -1, :, :2, 3] - request.objects.poses[:, :2, 3],
+                               slide.sum(axis=1)[:, None, :].repeat(2, axis=1), atol=1e-15)
+
+
+def test_flat_poses_are_position_then_unit_quaternion_xyzw() -> None:
+    yaw = 0.7
+    pose = make_pose(rot_z(yaw), [0.4, -0.1, 0.27])
+    rows = flat_poses(np.stack([pose, np.eye(4)])[None])
+    assert rows.shape == (1, 2, 7)
+    np.testing.assert_allclose(rows[0, 0, :3], [0.4, -0.1, 0.27])
+    q = rows[0, 0, 3:] * np.sign(rows[0, 0, 6])  # q ~ -q
+    np.testing.assert_allclose(q, [0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)], atol=1e-15)
+    np.testing.assert_allclose(np.abs(rows[0, 1, 3:]), [0.0, 0.0, 0.0, 1.0], atol=1e-15)
 
 
 def test_static_backend_rollout_keeps_every_pose() -> None:
