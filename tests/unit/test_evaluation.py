@@ -24,6 +24,7 @@ from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_core.dynamics.evaluation import evaluate_model, evaluate_models, push_errors
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet, PushBatch
+from sqpd_core.dynamics.plots import footprint, plot_predictions
 from sqpd_core.dynamics.static import StaticModel
 from sqpd_core.geometry import make_pose, rot_z, so3_exp
 
@@ -231,3 +232,27 @@ def test_a_failed_write_keeps_the_old_result(tmp_path: Path,
         provenance.write_json_atomic(path, {"figure": 2})
     assert json.loads(path.read_text()) == {"figure": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["result.json"]
+
+
+def _area(polygon: np.ndarray) -> float:
+    """Shoelace area [m^2] of a (P, 2) counter-clockwise polygon."""
+    x, y = polygon.T
+    return float(0.5 * (x @ np.roll(y, -1) - y @ np.roll(x, -1)))
+
+
+def test_footprints_are_rectangles_for_boxes_and_circles_for_upright_cylinders() -> None:
+    size = np.array([0.03, 0.02, 0.05])
+    box = footprint(_pose(0.4, 0.1, 30.0), size, ShapeClass.BOX)
+    assert len(box) == 4 and _area(box) == pytest.approx(0.06 * 0.04, rel=1e-9)
+    radius = np.array([0.02, 0.02, 0.05])
+    upright = footprint(_pose(0.4, 0.1, 0.0), radius, ShapeClass.CYLINDER)
+    np.testing.assert_allclose(np.linalg.norm(upright - [0.4, 0.1], axis=1), 0.02, rtol=1e-9)
+    lying = footprint(_pose(0.4, 0.1, 0.0, so3_exp([0.0, np.pi / 2, 0.0])), radius,
+                      ShapeClass.CYLINDER)  # axis along base x: a 10 cm x 4 cm rectangle
+    assert _area(lying) == pytest.approx(0.10 * 0.04, rel=1e-9)
+
+
+def test_the_prediction_strip_is_written(tmp_path: Path) -> None:
+    models = {"turn": _Scripted("turn", 2.0), "static": StaticModel()}
+    path = plot_predictions(models, [ACROSS], tmp_path / "strip.png", "known answers")
+    assert path.stat().st_size > 10_000
