@@ -92,12 +92,16 @@ def test_importing_a_whole_library_loads_no_forbidden_module(package: str) -> No
 
 
 def test_every_python_file_outside_tests_is_under_a_rule() -> None:
-    """A new top-level source folder must get a rule, not slip past the scan."""
-    skip = {".venv", "tests", "build", "install", "log", "data", "runs", ".git"}
-    covered = [REPO / tree for tree in RULES]
-    stray = [str(p.relative_to(REPO)) for p in REPO.rglob("*.py")
-             if not (set(p.relative_to(REPO).parts) & skip)
-             and not any(p.is_relative_to(c) for c in covered)]
+    """A new top-level source folder must get a rule, not slip past the scan.
+
+    Only files git tracks count: tool output (``.venv``, colcon's build trees, mutmut's copies)
+    is not the project's source.
+    """
+    tracked = subprocess.run(["git", "ls-files", "*.py"], cwd=REPO, capture_output=True,
+                             text=True, check=True).stdout.split()
+    assert tracked, "git ls-files found no Python files"
+    stray = [p for p in tracked if not p.startswith("tests/")
+             and not any(p.startswith(f"{tree}/") for tree in RULES)]
     assert stray == [], f"Python files outside every layering rule: {stray}"
 
 

@@ -37,7 +37,8 @@ class PushTuple:
         push_yaw: () float64, push direction (cos, sin, 0) angle [rad].
         push_distance: () float64, push length [m].
         table_z: () float64, table top height [m].
-        cloud: (M, 3) float32, camera points before the push, table removed [m] (M = 2048, or 0
+        cloud: (M, 3) float32, camera points before the push after the preprocessing's crop and
+            table cut [m] (a few noisy table points survive the cut; M = 2048, or 0
             if the generator stored no cloud).
         cloud_labels: (M,) uint8, 0 = not an object, i + 1 = object i.
         seed, sequence, step: () int64, the generator seed, sequence index and push index.

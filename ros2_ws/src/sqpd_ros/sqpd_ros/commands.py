@@ -23,6 +23,7 @@ def register_bench(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
+    from sqpd_core.provenance import write_json_atomic
     from sqpd_ros.bench import BenchConfig, run_bench
 
     report = run_bench(BenchConfig(backend=args.backend, checkpoint=args.checkpoint,
@@ -30,6 +31,5 @@ def _run_bench(args: argparse.Namespace) -> int:
                                    calls=args.calls))
     print(json.dumps(report, indent=2))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2))
+        write_json_atomic(args.json, report)
     return 0
