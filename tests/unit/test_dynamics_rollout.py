@@ -31,7 +31,7 @@ from sqpd_core.geometry import make_pose, quat_to_matrix, rot_z
 LIMITS = {"table_z": 0.5, "max_objects": 8, "max_rows": 1000}
 OBJECT_FIELDS = ("positions", "quaternions", "sizes", "e1", "e2")
 # Field name in the request -> its name in RequestError messages.
-MESSAGE_NAME = {"positions": "pose.position", "quaternions": "pose.orientation", "size": "size",
+MESSAGE_NAME = {"positions": "pose.position", "quaternions": "pose.orientation",
                 "sizes": "size", "e1": "e1", "e2": "e2"}
 HYPOTHESIS = settings(max_examples=150, deadline=None, database=None)
 
