@@ -1,6 +1,7 @@
 """Fixtures for tests that talk over real Fast DDS: an in-process rclpy node and node processes.
 
 These tests need the colcon-built workspace on the path (`source env.sh`, done by `make test`).
+Without rclpy they fail (a collection error), never skip: a ROS test that cannot run is a failure.
 """
 
 from __future__ import annotations
@@ -15,10 +16,14 @@ from pathlib import Path
 
 import pytest
 
-rclpy = pytest.importorskip("rclpy", reason="needs the ROS 2 venv: run via `make test`")
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+try:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+except ImportError as err:
+    raise ImportError(f"tests/ros need rclpy from the ROS 2 venv: `source env.sh` (as `make test` "
+                      f"does) after `make setup`; {err}") from err
 
-from tests.ros.graph import RosClient  # noqa: E402
+from tests.ros.graph import RosClient
 
 PEERS = Path(__file__).parent / "peers"
 

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>sqpd_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 

@@ -13,6 +13,9 @@
   <depend>builtin_interfaces</depend>
   <depend>geometry_msgs</depend>
   <depend>std_msgs</depend>
+  <!-- rosidl_generate_interfaces needs these for action/*.action (and service_msgs for srv/). -->
+  <depend>action_msgs</depend>
+  <depend>service_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 from rclpy.node import Node
@@ -22,9 +23,13 @@ from sqpd_core.dynamics import (
     rollout,
 )
 from sqpd_core.dynamics.registry import is_learned
+from sqpd_core.dynamics.sqpdnet import PRECISIONS
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays
-from sqpd_ros.runner import declare, run_node
+from sqpd_ros.runner import ParameterError, declare, run_node
+
+#: Range of the table_z parameter [m]: from below the robot base to above the arm's reach.
+TABLE_Z_BOUNDS = (-1.0, 1.5)
 
 
 class DynamicsServer(Node):
@@ -33,20 +38,27 @@ class DynamicsServer(Node):
     def __init__(self) -> None:
         super().__init__("dynamics_server")
         param = partial(declare, self)
-        backend = param("backend", "sqpdnet", f"dynamics model: one of {available_backends()}")
-        checkpoint = param("checkpoint", "", "checkpoint of sqpdnet/mlp; '' = the shipped one")
-        precision = param("precision", "float32", "inference precision: float32 | bfloat16")
-        threads = int(param("num_threads", 1, "torch threads (1 keeps the node from stalling "
-                                               "other processes on a small CPU)"))
-        self._table_z = float(param("table_z", CellGeometry.table_z,
-                                    "table top height, base frame [m]"))
-        self._max_objects = int(param("max_objects", 16, "largest scene accepted (N)"))
-        self._max_rows = int(param("max_action_rows", 20000, "largest K*H accepted per request"))
-        options = ({"checkpoint": checkpoint, "precision": precision, "num_threads": threads}
-                   if is_learned(backend) else {})
-        self._model = create_backend(backend, **options)
+        backend = param("backend", "sqpdnet", "dynamics model", choices=available_backends())
+        checkpoint = param("checkpoint", "", "checkpoint file of a learned backend (sqpdnet, mlp); "
+                           "'' = the one shipped in sqpd_core/assets",
+                           constraints="'' or an existing checkpoint of the chosen backend; "
+                           "'' for the other backends")
+        precision = param("precision", "float32", "inference precision of a learned backend "
+                          "(bfloat16 is faster on CPUs with AMX)", choices=PRECISIONS)
+        threads = param("num_threads", 1, "torch threads (1 keeps the node from stalling other "
+                        "processes on a small CPU)", bounds=(1, 256))
+        self._table_z = param("table_z", CellGeometry.table_z,
+                              "table top height in the base frame [m]; measure it on the real "
+                              "cell", bounds=TABLE_Z_BOUNDS)
+        self._max_objects = param("max_objects", 16, "largest scene accepted per request (N)",
+                                  bounds=(1, 64))
+        self._max_rows = param("max_action_rows", 20000, "largest K*H accepted per request",
+                               bounds=(1, 1_000_000))
+        self._model = _create_model(self, backend, checkpoint,
+                                    {"precision": precision, "num_threads": threads})
         self._service = self.create_service(PredictPush, "/sqpd/predict_push", self._on_predict)
-        source = f" from {checkpoint or 'the shipped checkpoint'}" if options else ""
+        source = (f" from {checkpoint or 'the shipped checkpoint'}" if is_learned(backend)
+                  else "")
         self.get_logger().info(f"serving /sqpd/predict_push with backend '{backend}'{source}")
 
     def _on_predict(self, request: PredictPush.Request, response: PredictPush.Response):
@@ -74,6 +86,28 @@ class DynamicsServer(Node):
         response.poses = flat_poses(poses).reshape(-1)
         response.compute_time_ms = (time.perf_counter() - t0) * 1e3
         return response
+
+
+def _create_model(node: Node, backend: str, checkpoint: str, options: dict):
+    """The backend, with ``options`` and ``checkpoint`` if it is learned.
+
+    Raises:
+        ParameterError: ``checkpoint`` is set for a backend that takes none, is not a file, or
+            is not a checkpoint of ``backend``.
+    """
+    if not is_learned(backend):
+        if checkpoint:
+            raise ParameterError(node, "checkpoint", checkpoint,
+                                 f"'' (backend '{backend}' takes no checkpoint)")
+        return create_backend(backend)
+    if checkpoint and not Path(checkpoint).is_file():
+        raise ParameterError(node, "checkpoint", checkpoint,
+                             "'' (the shipped one) or an existing file")
+    try:
+        return create_backend(backend, checkpoint=checkpoint, **options)
+    except Exception as err:  # torch.load raises many types on a file that is no checkpoint
+        raise ParameterError(node, "checkpoint", checkpoint,
+                             f"a {backend} checkpoint (loading it failed: {err!r})") from None
 
 
 def main(args: list[str] | None = None) -> None:

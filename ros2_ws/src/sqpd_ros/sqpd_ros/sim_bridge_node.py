@@ -6,42 +6,57 @@ Publishes what franka_ros2 + azure_kinect_ros_driver publish and subscribes what
 ``/points2`` (organized xyz PointCloud2 in ``depth_camera_link``, NaN for invalid pixels) and
 ``/depth/camera_info`` (RELIABLE, depth 1, same stamp), ``/joint_states`` (7 arm + 2 finger
 joints), ``/<arm_id>_arm_controller/joint_trajectory``. Simulation-only extras: the service
-``/sim/reset_scene``, the gripper action ``/sim/gripper/move`` and the ground truth
-``/sim/object_poses`` (evaluation only; planners never read it).
+``/sim/reset_scene``, the gripper action ``/sim/gripper/move`` (franka_gripper's move and grasp,
+see sqpd_ros.sim_gripper) and the ground truth ``/sim/object_poses`` (evaluation only; planners
+never read it).
 
 The physics is stepped by a timer, a fixed number of steps per tick: never a free-running thread.
-All world access holds one lock, since the gripper action waits in another executor thread.
+Everything runs on one single-threaded executor, so no callback races another: a gripper goal's
+execute callback is a coroutine that waits (without a thread) until the physics timer ends it.
 """
 
 from __future__ import annotations
 
-import threading
-import time
+from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from geometry_msgs.msg import PoseArray
-from rclpy.action import ActionServer
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from sim_bridge.cell.config import CameraConfig, CellConfig
-from sim_bridge.cell.robot_config import RobotConfig
+from sim_bridge.cell.robot_config import MAX_GRIPPER_WIDTH, RobotConfig
 from sim_bridge.cell.trajectory import InvalidTrajectory
 from sim_bridge.cell.world import SimWorld
 from sqpd_core import pointcloud2 as pc2
-from sqpd_core.geometry import pose_to_pos_quat
+from sqpd_core.data.objects import OBJECT_SETS, object_library
+from sqpd_core.geometry import pose_from_pos_quat, pose_to_pos_quat
 from sqpd_interfaces.action import MoveGripper
 from sqpd_interfaces.srv import ResetScene
 from sqpd_ros.conversions import cloud_msg, pose_msg, superquadric_msg
-from sqpd_ros.runner import declare, run_node
+from sqpd_ros.runner import ParameterError, declare, run_node
+from sqpd_ros.sim_gripper import GripperMotion, Outcome, goal_error
 
 CAMERA_FRAME = "depth_camera_link"
 SENSOR_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # like the K4A driver
+#: What the hand_to_camera parameter must be.
+MOUNT_CONSTRAINTS = "7 finite numbers x y z qx qy qz qw with a unit quaternion (norm 1 +- 1e-3)"
+
+
+@dataclass
+class _GripperGoal:
+    """The running gripper goal: its handle, its motion, and the future its coroutine awaits."""
+
+    handle: ServerGoalHandle
+    motion: GripperMotion
+    done: Future
 
 
 class SimBridge(Node):
@@ -49,52 +64,105 @@ class SimBridge(Node):
 
     def __init__(self) -> None:
         super().__init__("sim_bridge")
-        arm_id = declare(self, "arm_id", "panda", "arm prefix: panda or fr3 (joint names, topics)")
-        self._object_set = declare(self, "object_set", "known", "initial scene: known | unknown")
-        num_objects = int(declare(self, "num_objects", 2, "objects in the initial scene"))
-        seed = int(declare(self, "seed", 0, "seed of the initial scene"))
-        tick_rate = float(declare(self, "tick_rate", 60.0, "physics ticks per second [Hz]"))
-        camera_rate = float(declare(self, "camera_rate", 5.0, "/points2 rate [Hz]"))
-        self._noise = bool(declare(self, "point_noise", True, "add the appendix C.1 point noise"))
-
+        param = partial(declare, self)
+        arm_id = param("arm_id", RobotConfig.arm_id,
+                       "arm prefix of joint names, frames and topics (the simulated URDF, "
+                       "pybullet_data's franka_panda, has panda_* joints)",
+                       choices=(RobotConfig.arm_id,))
+        self._object_set = param("object_set", "known", "object library of the initial scene",
+                                 choices=OBJECT_SETS)
+        max_objects = min(len(object_library(name)) for name in OBJECT_SETS)
+        num_objects = param("num_objects", 2, "objects in the initial scene",
+                            bounds=(1, max_objects))
+        seed = param("seed", 0, "seed of the initial scene", bounds=(0, 2**31 - 1))
         cell = CellConfig(robot=RobotConfig(arm_id=arm_id))
-        self._world = SimWorld(cell, CameraConfig())
-        self._lock = threading.Lock()
+        physics_rate = 1.0 / cell.time_step
+        divides = f"a rate that divides the {physics_rate:g} Hz physics rate"
+        tick_rate = param("tick_rate", 60.0, f"physics ticks per second; each tick steps the "
+                          f"physics {physics_rate:g}/tick_rate times and publishes /joint_states "
+                          "[Hz]", bounds=(1.0, physics_rate), constraints=divides)
+        steps = physics_rate / tick_rate
+        if abs(steps - round(steps)) > 1e-6:
+            raise ParameterError(self, "tick_rate", tick_rate, divides)
+        camera_rate = param("camera_rate", 5.0, "/points2, /depth/camera_info and "
+                            "/sim/object_poses rate [Hz]", bounds=(0.1, 30.0),
+                            constraints="at most tick_rate")
+        if camera_rate > tick_rate:
+            raise ParameterError(self, "camera_rate", camera_rate,
+                                 f"at most tick_rate ({tick_rate} Hz)")
+        self._noise = param("point_noise", True, "add the 1 mm point noise of appendix C.1 to "
+                            "/points2")
+        mount = param("hand_to_camera", _pose7(CameraConfig().hand_to_camera_matrix),
+                      "pose of depth_camera_link in the hand frame: x y z [m] qx qy qz qw; "
+                      "the hand-eye calibration on the real cell", constraints=MOUNT_CONSTRAINTS)
+
+        self._world = SimWorld(cell, CameraConfig(hand_to_camera=_mount_matrix(self, mount)))
         self._rng = np.random.default_rng(seed)
-        self._steps_per_tick = max(1, round(1.0 / (tick_rate * cell.time_step)))
+        self._steps_per_tick = round(steps)
         self._ticks_per_frame = max(1, round(tick_rate / camera_rate))
         self._tick = 0
+        self._gripper_goal: _GripperGoal | None = None
         if not self._world.random_drop(self._object_set, num_objects, np.random.default_rng(seed)):
-            raise RuntimeError(f"no acceptable scene of {num_objects} objects for seed {seed}")
+            raise ParameterError(self, "num_objects", num_objects, f"a number of "
+                                 f"{self._object_set} objects for which seed {seed} gives an "
+                                 "acceptable scene (random_drop found none)")
 
-        physics = MutuallyExclusiveCallbackGroup()
         self._joint_pub = self.create_publisher(JointState, "/joint_states", 10)
         self._cloud_pub = self.create_publisher(PointCloud2, "/points2", SENSOR_QOS)
         self._info_pub = self.create_publisher(CameraInfo, "/depth/camera_info", SENSOR_QOS)
         self._truth_pub = self.create_publisher(PoseArray, "/sim/object_poses", 10)
         self.create_subscription(JointTrajectory, f"/{arm_id}_arm_controller/joint_trajectory",
-                                 self._on_trajectory, 10, callback_group=physics)
-        self.create_service(ResetScene, "/sim/reset_scene", self._on_reset, callback_group=physics)
+                                 self._on_trajectory, 10)
+        self.create_service(ResetScene, "/sim/reset_scene", self._on_reset)
         self._gripper = ActionServer(self, MoveGripper, "/sim/gripper/move", self._on_gripper,
-                                     callback_group=ReentrantCallbackGroup())
-        self.create_timer(1.0 / tick_rate, self._on_tick, callback_group=physics)
+                                     goal_callback=self._on_gripper_goal,
+                                     cancel_callback=lambda _: CancelResponse.ACCEPT)
+        self.create_timer(1.0 / tick_rate, self._on_tick)
         self.get_logger().info(
             f"sim_bridge up: {num_objects} {self._object_set} objects (seed {seed}), "
             f"{self._steps_per_tick} physics steps per {1e3 / tick_rate:.1f} ms tick")
 
+    def destroy_node(self) -> None:
+        """Abort a running gripper goal (its client sees ABORTED), then destroy the node."""
+        if self._gripper_goal is not None:
+            self._gripper_goal.handle.abort()
+        self._gripper.destroy()
+        super().destroy_node()
+
     # ---------------------------------------------------------------- callbacks
     def _on_tick(self) -> None:
-        with self._lock:
-            self._world.step(self._steps_per_tick)
-            robot = self._world.robot
-            header = Header(stamp=self.get_clock().now().to_msg())
-            self._joint_pub.publish(JointState(
-                header=header, name=list(robot.joint_names),
-                position=robot.joint_positions().tolist(),
-                velocity=robot.joint_velocities().tolist()))
-            self._tick += 1
-            if self._tick % self._ticks_per_frame == 0:
-                self._publish_camera(header)
+        goal = self._gripper_goal
+        robot = self._world.robot
+        for _ in range(self._steps_per_tick):
+            if goal is not None:
+                robot.set_gripper(goal.motion.command(self._world.config.time_step))
+            self._world.step()
+        if goal is not None:
+            self._follow_gripper(goal)
+        header = Header(stamp=self.get_clock().now().to_msg())
+        self._joint_pub.publish(JointState(
+            header=header, name=list(robot.joint_names),
+            position=robot.joint_positions().tolist(),
+            velocity=robot.joint_velocities().tolist()))
+        self._tick += 1
+        if self._tick % self._ticks_per_frame == 0:
+            self._publish_camera(header)
+
+    def _follow_gripper(self, goal: _GripperGoal) -> None:
+        """One tick of the running gripper goal: feedback, then cancel or judge it."""
+        width = self._world.robot.gripper_width()
+        goal.handle.publish_feedback(MoveGripper.Feedback(width=width))
+        if goal.handle.is_cancel_requested:
+            goal.motion.stop(Outcome.CANCELED, width, f"canceled at {width:.4f} m")
+        else:
+            goal.motion.update(self._world.sim_time, width)
+        if goal.motion.outcome is not None:
+            self._end_gripper_goal(goal)
+
+    def _end_gripper_goal(self, goal: _GripperGoal) -> None:
+        self._world.robot.set_gripper(goal.motion.hold_width)
+        self._gripper_goal = None
+        goal.done.set_result(goal.motion.outcome)
 
     def _publish_camera(self, header: Header) -> None:
         frame = self._world.render_camera(self._world.wrist_camera_pose(),
@@ -122,21 +190,19 @@ class SimBridge(Node):
             if not points:
                 raise InvalidTrajectory("empty trajectory received")
             velocities = [list(p.velocities) for p in points] if all(has_velocity) else None
-            with self._lock:
-                self._world.robot.set_trajectory(list(msg.joint_names), times, positions,
-                                                 velocities)
+            self._world.robot.set_trajectory(list(msg.joint_names), times, positions,
+                                             velocities)
         except InvalidTrajectory as err:
             self.get_logger().warn(f"rejected joint trajectory: {err}")
 
     def _on_reset(self, request: ResetScene.Request, response: ResetScene.Response):
         try:
-            with self._lock:
-                ok = self._world.random_drop(request.object_set, int(request.num_objects),
-                                             np.random.default_rng(request.seed))
-                specs, poses = self._world.object_specs, self._world.object_poses()
+            ok = self._world.random_drop(request.object_set, int(request.num_objects),
+                                         np.random.default_rng(request.seed))
         except ValueError as err:
             response.success, response.message = False, str(err)
             return response
+        specs, poses = self._world.object_specs, self._world.object_poses()
         response.success = ok
         response.message = "" if ok else "no acceptable scene for this seed; world is empty"
         positions, quats = pose_to_pos_quat(poses)
@@ -144,30 +210,48 @@ class SimBridge(Node):
                                              *spec.exponents) for i, spec in enumerate(specs)]
         return response
 
-    def _on_gripper(self, goal_handle):
-        goal = goal_handle.request
-        tolerance = goal.tolerance or 0.005
-        with self._lock:
-            self._world.robot.set_gripper(float(goal.width))
-        result = MoveGripper.Result()
-        deadline = time.monotonic() + 5.0
-        width = self._gripper_width()
-        while time.monotonic() < deadline:
-            time.sleep(0.05)
-            previous, width = width, self._gripper_width()
-            goal_handle.publish_feedback(MoveGripper.Feedback(width=width))
-            if abs(width - goal.width) <= tolerance or (goal.force > 0
-                                                        and abs(width - previous) < 1e-5):
-                break  # reached, or (grasp) blocked by an object
-        result.width = width
-        result.success = abs(width - goal.width) <= tolerance
-        result.message = "" if result.success else f"stopped at width {width:.4f} m"
-        goal_handle.succeed()
-        return result
+    def _on_gripper_goal(self, goal: MoveGripper.Goal) -> GoalResponse:
+        """Refuse a goal franka_gripper would refuse (width outside the hand, speed <= 0)."""
+        error = goal_error(goal.width, goal.speed, goal.force, goal.tolerance,
+                           MAX_GRIPPER_WIDTH, 2.0 * self._world.config.robot.gripper_max_speed)
+        if error:
+            self.get_logger().warn(f"rejected gripper goal: {error}")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
 
-    def _gripper_width(self) -> float:
-        with self._lock:
-            return self._world.robot.gripper_width()
+    async def _on_gripper(self, goal_handle: ServerGoalHandle) -> MoveGripper.Result:
+        """Run one move/grasp; a newer goal preempts (aborts) the running one."""
+        width = self._world.robot.gripper_width()
+        if self._gripper_goal is not None:
+            self._gripper_goal.motion.stop(Outcome.ABORTED, width, "preempted by a newer goal")
+            self._end_gripper_goal(self._gripper_goal)
+        request = goal_handle.request
+        motion = GripperMotion(request.width, request.speed, request.tolerance,
+                               grasp=request.force > 0.0, start_width=width,
+                               start_time=self._world.sim_time, max_width=MAX_GRIPPER_WIDTH)
+        goal = _GripperGoal(goal_handle, motion, Future())
+        self._gripper_goal = goal
+        # Ends at the latest at the motion's sim-time deadline (GripperMotion.update).
+        outcome = await goal.done
+        {Outcome.SUCCEEDED: goal_handle.succeed, Outcome.ABORTED: goal_handle.abort,
+         Outcome.CANCELED: goal_handle.canceled}[outcome]()
+        return MoveGripper.Result(success=outcome is Outcome.SUCCEEDED, message=motion.message,
+                                  width=motion.final_width)
+
+
+def _pose7(T: np.ndarray) -> list[float]:
+    """A (4, 4) pose as the 7 numbers x y z qx qy qz qw of a parameter."""
+    position, quaternion = pose_to_pos_quat(T)
+    return [float(v) for v in (*position, *quaternion)]
+
+
+def _mount_matrix(node: Node, mount: list[float]) -> np.ndarray:
+    """The (4, 4) pose of the hand_to_camera parameter; ParameterError if it is not one."""
+    values = np.asarray(mount, dtype=np.float64)
+    if (values.shape != (7,) or not np.all(np.isfinite(values))
+            or abs(np.linalg.norm(values[3:]) - 1.0) > 1e-3):
+        raise ParameterError(node, "hand_to_camera", list(mount), MOUNT_CONSTRAINTS)
+    return pose_from_pos_quat(values[:3], values[3:])
 
 
 def camera_info(camera: CameraConfig, header: Header) -> CameraInfo:
@@ -182,7 +266,7 @@ def camera_info(camera: CameraConfig, header: Header) -> CameraInfo:
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(SimBridge, args, executor_factory=MultiThreadedExecutor)
+    run_node(SimBridge, args)
 
 
 if __name__ == "__main__":
