@@ -46,6 +46,13 @@ class NodeProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def wait(self, timeout: float) -> int:
+        """Wait for the process to exit by itself; its exit status. Fails the test on timeout."""
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"{self.argv[0]} still running after {timeout} s:\n{self.log()}")
+
     def stop(self, timeout: float = 10.0) -> int:
         if self.alive():
             os.killpg(self.proc.pid, signal.SIGINT)

@@ -7,8 +7,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import pytest
+from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
 
 
 @dataclass
@@ -33,3 +36,25 @@ class RosClient:
         if not self.spin_until(future.done, timeout):
             pytest.fail(f"no response from {client.srv_name} within {timeout} s")
         return future.result()
+
+    def parameters(self, node_name: str,
+                   timeout: float = 30.0) -> dict[str, tuple[object, ParameterDescriptor]]:
+        """Every parameter of node ``/node_name``, read over its parameter services (as
+        ``ros2 param dump`` / ``describe`` would): name -> (value, descriptor)."""
+        services = {kind: self.node.create_client(srv, f"/{node_name}/{kind}")
+                    for kind, srv in (("list_parameters", ListParameters),
+                                      ("get_parameters", GetParameters),
+                                      ("describe_parameters", DescribeParameters))}
+        for client in services.values():
+            if not self.spin_until(client.service_is_ready, timeout):
+                pytest.fail(f"{client.srv_name} not available within {timeout} s")
+        names = list(self.call(services["list_parameters"], ListParameters.Request(),
+                               timeout).result.names)
+        values = self.call(services["get_parameters"], GetParameters.Request(names=names),
+                           timeout).values
+        descriptors = self.call(services["describe_parameters"],
+                                DescribeParameters.Request(names=names), timeout).descriptors
+        for client in services.values():
+            self.node.destroy_client(client)
+        return {name: (parameter_value_to_python(value), descriptor)
+                for name, value, descriptor in zip(names, values, descriptors, strict=True)}

@@ -1,4 +1,5 @@
-"""The sim bridge node as a real ROS client sees it: Azure Kinect and franka_ros2 topics."""
+"""The sim bridge node as a real ROS client sees it: Azure Kinect and franka_ros2 topics, the
+franka_gripper-like gripper action and the ground-truth object poses."""
 
 from __future__ import annotations
 
@@ -6,18 +7,23 @@ import time
 
 import numpy as np
 import pytest
+from action_msgs.msg import GoalStatus
 from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import PoseArray
+from rclpy.action import ActionClient
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from sqpd_core import pointcloud2 as pc2
+from sqpd_interfaces.action import MoveGripper
 from sqpd_interfaces.srv import ResetScene
 from sqpd_ros.conversions import cloud_buffer
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 
 ARM = [f"panda_joint{i}" for i in range(1, 8)]
+TICK_RATE = 60.0  # [Hz]; 4 physics steps of 1/240 s per tick: one tick is 1/60 s of sim time
 
 
 @pytest.fixture
@@ -108,3 +114,104 @@ def test_reset_scene_returns_the_ground_truth(bridge, ros) -> None:
         assert obj.pose.position.z > 0.243 and min(obj.size) > 0
     bad = ros.call(client, ResetScene.Request(object_set="nope", num_objects=3, seed=5))
     assert not bad.success and "object_set" in bad.message
+
+
+# ------------------------------------------------------------------ gripper and ground truth
+@pytest.fixture
+def sim(launch, ros):
+    """A bridge whose gripper action server is up (no camera subscriptions)."""
+    proc = launch("sim_bridge", "--ros-args", "-p", "num_objects:=2", "-p", "seed:=3",
+                  "-p", f"tick_rate:={TICK_RATE}")
+    gripper = ActionClient(ros.node, MoveGripper, "/sim/gripper/move")
+    assert ros.spin_until(gripper.server_is_ready, 60.0), proc.log()
+    return proc, gripper
+
+
+def _send(ros, gripper: ActionClient, feedback: list[float] | None = None, **goal):
+    """Send a MoveGripper goal; the client goal handle (``.accepted`` says if it was)."""
+    on_feedback = None if feedback is None else (lambda msg: feedback.append(msg.feedback.width))
+    future = gripper.send_goal_async(MoveGripper.Goal(**goal), feedback_callback=on_feedback)
+    assert ros.spin_until(future.done, 30.0), "no goal response"
+    return future.result()
+
+
+def _result(ros, handle, timeout: float = 30.0):
+    """Wait for the goal's end: the response with ``.status`` and ``.result``."""
+    future = handle.get_result_async()
+    assert ros.spin_until(future.done, timeout), "no result"
+    return future.result()
+
+
+def test_gripper_moves_at_the_commanded_speed(sim, ros) -> None:
+    _, gripper = sim
+    closed = _result(ros, _send(ros, gripper, width=0.02, speed=0.1))
+    assert closed.status == GoalStatus.STATUS_SUCCEEDED, closed.result.message
+    assert closed.result.success and abs(closed.result.width - 0.02) <= 0.005
+
+    feedback: list[float] = []
+    speed = 0.04
+    opened = _result(ros, _send(ros, gripper, feedback, width=0.08, speed=speed, tolerance=0.001))
+    assert opened.status == GoalStatus.STATUS_SUCCEEDED, opened.result.message
+    assert opened.result.success and abs(opened.result.width - 0.08) <= 0.001
+    # One feedback per physics tick: their count is the motion's duration in sim time.
+    duration = len(feedback) / TICK_RATE
+    expected = (0.08 - closed.result.width) / speed
+    assert abs(duration - expected) <= 0.15 * expected, (duration, expected)
+    assert np.all(np.diff(feedback) > -1e-4), "the fingers open steadily"
+    half = feedback[len(feedback) // 2]
+    assert abs(half - (closed.result.width + 0.08) / 2) < 0.01, "a ramp, not a jump"
+
+
+def test_grasp_on_nothing_aborts(sim, ros) -> None:
+    _, gripper = sim
+    response = _result(ros, _send(ros, gripper, width=0.03, speed=0.1, force=20.0,
+                                  tolerance=0.005))
+    assert response.status == GoalStatus.STATUS_ABORTED
+    assert not response.result.success and "nothing grasped" in response.result.message
+    assert response.result.width < 0.03 - 0.005, "the fingers closed past the expected object"
+
+
+def test_gripper_cancel_mid_move(sim, ros) -> None:
+    _, gripper = sim
+    feedback: list[float] = []
+    handle = _send(ros, gripper, feedback, width=0.0, speed=0.01)  # 8 s to close
+    assert handle.accepted
+    assert ros.spin_until(lambda: feedback and feedback[-1] < 0.07, 30.0), feedback[-3:]
+    cancel = handle.cancel_goal_async()
+    assert ros.spin_until(cancel.done, 30.0)
+    assert len(cancel.result().goals_canceling) == 1
+    response = _result(ros, handle)
+    assert response.status == GoalStatus.STATUS_CANCELED
+    assert not response.result.success
+    assert 0.01 < response.result.width < 0.07, "stopped where it was, mid-way"
+
+
+def test_gripper_rejects_invalid_goals(sim, ros) -> None:
+    proc, gripper = sim
+    for goal in ({"width": 0.09, "speed": 0.05}, {"width": -0.01, "speed": 0.05},
+                 {"width": 0.04, "speed": 0.0}, {"width": 0.04, "speed": -0.1}):
+        assert not _send(ros, gripper, **goal).accepted, goal
+    assert _send(ros, gripper, width=0.04, speed=0.05).accepted, "valid goals are still served"
+    assert "rejected gripper goal: width must be in [0, 0.08] m" in proc.log()
+    assert "rejected gripper goal: speed must be in (0," in proc.log()
+
+
+def test_object_poses_are_the_reset_scene(sim, ros) -> None:
+    proc, _ = sim
+    truths: list[PoseArray] = []
+    ros.node.create_subscription(PoseArray, "/sim/object_poses", truths.append, 10)
+    client = ros.node.create_client(ResetScene, "/sim/reset_scene")
+    assert ros.spin_until(client.service_is_ready, 30.0)
+    response = ros.call(client, ResetScene.Request(object_set="known", num_objects=3, seed=7),
+                        timeout=60.0)
+    assert response.success, response.message
+    # The bridge started with 2 objects: a 3-pose message shows the reset scene.
+    assert ros.spin_until(lambda: any(len(t.poses) == 3 for t in truths), 30.0), proc.log()
+    truth = next(t for t in truths if len(t.poses) == 3)
+    assert truth.header.frame_id == "panda_link0"
+    for obj, pose in zip(response.objects, truth.poses, strict=True):
+        p, q = obj.pose.position, obj.pose.orientation
+        np.testing.assert_allclose([pose.position.x, pose.position.y, pose.position.z],
+                                   [p.x, p.y, p.z], atol=1e-3)
+        o = pose.orientation
+        assert abs(np.dot([o.x, o.y, o.z, o.w], [q.x, q.y, q.z, q.w])) > 1 - 1e-5

@@ -1,0 +1,150 @@
+"""Each node executable as `ros2 run` starts it: refuses bad parameters at start, declares exactly
+the parameters of sqpd_params.yaml (described, ranged, read-only), and stops cleanly on SIGINT.
+
+Every wait is on an event (a process exit, a service or action server appearing, a message)
+with a timeout; nothing sleeps for a fixed time.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rcl_interfaces.msg import ParameterType
+from rclpy.action import ActionClient
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2
+
+from sqpd_interfaces.action import MoveGripper
+from sqpd_interfaces.srv import PredictPush
+from sqpd_ros.conversions import superquadric_msg
+from sqpd_ros.runner import EXIT_BAD_PARAMETER
+
+pytestmark = pytest.mark.ros
+
+PARAMS_FILE = (Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "sqpd_bringup"
+               / "config" / "sqpd_params.yaml")
+#: Signs of an unclean exit in a node's output.
+UNCLEAN = ("Traceback", "exception was never retrieved")
+
+#: (executable, --ros-args overrides, refused parameter, how its value is printed).
+BAD_PARAMETERS = [
+    ("sim_bridge", ["tick_rate:=0.0"], "tick_rate", "0.0"),
+    ("sim_bridge", ["tick_rate:=20.0", "camera_rate:=30.0"], "camera_rate", "30.0"),
+    ("sim_bridge", ["hand_to_camera:=[0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.5]"], "hand_to_camera",
+     "[0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.5]"),
+    ("dynamics_server", ["backend:=nope"], "backend", "'nope'"),
+    ("dynamics_server", ["precision:=float16"], "precision", "'float16'"),
+    ("dynamics_server", ["max_objects:=0"], "max_objects", "0"),
+    ("dynamics_server", ["checkpoint:=/nonexistent/sqpdnet.pt"], "checkpoint",
+     "'/nonexistent/sqpdnet.pt'"),
+]
+
+
+def _yaml_parameters(node_name: str) -> dict:
+    return yaml.safe_load(PARAMS_FILE.read_text())[node_name]["ros__parameters"]
+
+
+def _cell_parameters(ros, node_name: str) -> dict:
+    """The node's parameters read over DDS, without the ones rclpy declares on every node."""
+    own = set(ros.node.get_parameters_by_prefix(""))  # use_sim_time, start_type_description...
+    return {name: value for name, value in ros.parameters(node_name).items() if name not in own}
+
+
+def _values(parameters: dict) -> dict:
+    """name -> value as YAML loads it (arrays as lists)."""
+    return {name: value if isinstance(value, str | bool | int | float) else list(value)
+            for name, (value, _) in parameters.items()}
+
+
+def _check_descriptors(parameters: dict) -> None:
+    for name, (_, descriptor) in parameters.items():
+        assert descriptor.description, f"{name} has no description"
+        assert descriptor.read_only, f"{name} is read at start only, so it must be read-only"
+        if descriptor.type == ParameterType.PARAMETER_DOUBLE:
+            assert len(descriptor.floating_point_range) == 1, f"{name} has no range"
+        elif descriptor.type == ParameterType.PARAMETER_INTEGER:
+            assert len(descriptor.integer_range) == 1, f"{name} has no range"
+        elif descriptor.type != ParameterType.PARAMETER_BOOL:
+            assert descriptor.additional_constraints, f"{name} does not say what is allowed"
+
+
+def _wait_ready(ros, proc, executable: str) -> None:
+    """Until the node's main interface is on the graph."""
+    if executable == "sim_bridge":
+        gripper = ActionClient(ros.node, MoveGripper, "/sim/gripper/move")
+        ready = gripper.server_is_ready
+    else:
+        ready = ros.node.create_client(PredictPush, "/sqpd/predict_push").service_is_ready
+    assert ros.spin_until(ready, 60.0), proc.log()
+
+
+@pytest.mark.parametrize(("executable", "overrides", "name", "shown"), BAD_PARAMETERS,
+                         ids=[f"{e}-{o[-1]}" for e, o, _, _ in BAD_PARAMETERS])
+def test_bad_parameter_is_refused_at_start(launch, executable: str, overrides: list[str],
+                                           name: str, shown: str) -> None:
+    args = [arg for override in overrides for arg in ("-p", override)]
+    proc = launch(executable, "--ros-args", *args)
+    assert proc.wait(60.0) == EXIT_BAD_PARAMETER, proc.log()
+    log = proc.log()
+    refusals = [line for line in log.splitlines() if "refused" in line]
+    assert len(refusals) == 1, log
+    assert f"parameter '{name}' = {shown} refused; allowed: " in refusals[0], log
+    assert not any(sign in log for sign in UNCLEAN), log
+
+
+@pytest.mark.parametrize("executable", ["sim_bridge", "dynamics_server"])
+def test_params_file_sets_exactly_the_declared_parameters(launch, ros, executable: str,
+                                                          tmp_path: Path) -> None:
+    # The file as shipped, with one value changed, so that applying it shows.
+    content = yaml.safe_load(PARAMS_FILE.read_text())
+    changed = {"sim_bridge": ("seed", 5), "dynamics_server": ("backend", "static")}[executable]
+    content[executable]["ros__parameters"][changed[0]] = changed[1]
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(content))
+    proc = launch(executable, "--ros-args", "--params-file", str(params_file))
+    _wait_ready(ros, proc, executable)
+    declared = _cell_parameters(ros, executable)
+    expected = content[executable]["ros__parameters"]
+    assert set(declared) == set(expected), "sqpd_params.yaml and the node's parameters differ"
+    assert _values(declared) == expected
+    _check_descriptors(declared)
+
+
+def test_sim_bridge_starts_with_the_file_defaults_and_stops_cleanly(launch, ros) -> None:
+    proc = launch("sim_bridge")
+    _wait_ready(ros, proc, "sim_bridge")
+    declared = _cell_parameters(ros, "sim_bridge")
+    assert _values(declared) == _yaml_parameters("sim_bridge"), "the file holds the defaults"
+    # Busy at the signal, as when the bug showed: rendering for a subscriber, a gripper goal
+    # running (its feedback arriving).
+    clouds: list[PointCloud2] = []
+    ros.node.create_subscription(PointCloud2, "/points2", clouds.append, qos_profile_sensor_data)
+    assert ros.spin_until(lambda: clouds, 60.0), proc.log()
+    feedback: list[float] = []
+    gripper = ActionClient(ros.node, MoveGripper, "/sim/gripper/move")
+    sent = gripper.send_goal_async(MoveGripper.Goal(width=0.0, speed=0.01),
+                                   feedback_callback=lambda m: feedback.append(m.feedback.width))
+    assert ros.spin_until(lambda: sent.done() and feedback, 30.0), proc.log()
+    assert proc.stop() == 0, proc.log()
+    assert not any(sign in proc.log() for sign in UNCLEAN), proc.log()
+
+
+def test_dynamics_server_starts_with_the_file_defaults_and_stops_cleanly(launch, ros) -> None:
+    proc = launch("dynamics_server")
+    _wait_ready(ros, proc, "dynamics_server")
+    declared = _cell_parameters(ros, "dynamics_server")
+    assert _values(declared) == _yaml_parameters("dynamics_server"), "the file holds the defaults"
+    client = ros.node.create_client(PredictPush, "/sqpd/predict_push")
+    assert ros.spin_until(client.service_is_ready, 30.0)
+    table_z = declared["table_z"][0]
+    request = PredictPush.Request(
+        objects=[superquadric_msg(0, [0.4, 0.0, table_z + 0.03], [0, 0, 0, 1.0],
+                                  [0.03, 0.03, 0.03], 0.2, 0.2)],
+        action_frame=PredictPush.Request.ABSOLUTE, horizon=1,
+        actions=np.array([0.3, 0.0, table_z + 0.02, 0.0]))
+    assert ros.call(client, request, timeout=60.0).success
+    assert proc.stop() == 0, proc.log()
+    assert not any(sign in proc.log() for sign in UNCLEAN), proc.log()
