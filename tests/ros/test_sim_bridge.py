@@ -3,8 +3,6 @@ franka_gripper-like gripper action and the ground-truth object poses."""
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
@@ -76,13 +74,21 @@ def test_points2_has_the_azure_kinect_layout(bridge, ros) -> None:
 
 
 def test_joint_states_rate_and_trajectory_tracking(bridge, ros) -> None:
-    proc, _, _, states = bridge
+    """/joint_states comes every physics tick: 60 per second of sim time (>= 30 Hz as franka_ros2),
+    counted between camera frames (every 12th tick at the default 5 Hz camera), not timed by the
+    wall clock of a loaded test machine."""
+    proc, clouds, _, states = bridge
     assert states[-1].name == ARM + ["panda_finger_joint1", "panda_finger_joint2"]
-    start = len(states)
-    t0 = time.monotonic()
-    ros.spin_until(lambda: False, 2.0)
-    rate = (len(states) - start) / (time.monotonic() - t0)
-    assert rate >= 30.0, f"/joint_states at {rate:.1f} Hz"
+
+    def _stamp(msg) -> int:
+        return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+    assert ros.spin_until(lambda: len(clouds) >= 4, 60.0), f"{len(clouds)} clouds"
+    frames = sorted({_stamp(c) for c in clouds})[-3:]
+    ticks = [sum(1 for m in states if a < _stamp(m) <= b)
+             for a, b in zip(frames[:-1], frames[1:], strict=True)]
+    # 12 per frame; a multiple of 12 where a best-effort cloud between them was not received
+    assert all(t > 0 and t % 12 == 0 for t in ticks), f"joint states per camera frame: {ticks}"
 
     pub = ros.node.create_publisher(JointTrajectory, "/panda_arm_controller/joint_trajectory", 10)
     assert ros.spin_until(lambda: pub.get_subscription_count() > 0, 30.0)
@@ -98,9 +104,10 @@ def test_joint_states_rate_and_trajectory_tracking(bridge, ros) -> None:
 
     # An invalid trajectory (a joint missing) is rejected with a logged reason; the arm holds.
     pub.publish(_trajectory(goal[:6] + 0.3, 1.0, names=ARM[:6]))
-    ros.spin_until(lambda: False, 1.5)
+    assert ros.spin_until(lambda: "rejected joint trajectory" in proc.log(), 20.0), proc.log()
+    seen = len(states)
+    assert ros.spin_until(lambda: len(states) >= seen + 60, 30.0)  # one more second of sim time
     assert _at_goal()
-    assert "rejected joint trajectory" in proc.log()
 
 
 def test_reset_scene_returns_the_ground_truth(bridge, ros) -> None:
