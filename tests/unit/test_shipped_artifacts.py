@@ -10,15 +10,16 @@ shipped checkpoints on the shipped split, written once by
     sqpd eval dynamics --data tests/data/push_small --models sqpdnet,mlp,static \\
         --json docs/results/shipped_models_push_small.json
 
-The tests re-evaluate and hold every learned figure (position [cm] and orientation [deg], overall
-and per object count) to a band of +-10 % around the recorded value. The band is two-sided on
-purpose: a figure more than 10 % *better* also fails, because then the recorded results (and the
-README built on them) no longer describe the shipped model; re-run the command above and commit
-the new file together with the change that moved the figures. The no-motion baseline does not
-depend on any network, only on the data and the metric code, so it must reproduce to 1e-9
-(relative). Orderings held: both learned models strictly below no-motion on position; SQPD-Net
-below no-motion on orientation, which the recorded figures show (4.35 deg vs 4.89 deg). The MLP's
-orientation (4.83 deg) is within about 1 % of no-motion's and no ordering is claimed for it.
+The tests re-evaluate and hold every learned figure (position [cm] and orientation [deg], mean
+and standard deviation, overall and per object count) to a band of +-10 % around the recorded
+value. The band is two-sided on purpose: a figure more than 10 % *better* also fails, because
+then the recorded results (and the README built on them) no longer describe the shipped model;
+re-run the command above and commit the new file together with the change that moved the
+figures. The no-motion baseline does not depend on any network, only on the data and the metric
+code, so it must reproduce to 1e-9 (relative). Orderings held: both learned models strictly below
+no-motion on position; SQPD-Net below no-motion on orientation, which the recorded figures show
+(4.35 deg vs 4.89 deg). The MLP's orientation (4.83 deg) is within about 1 % of no-motion's and
+no ordering is claimed for it.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ RECORDED = REPO / "docs" / "results" / "shipped_models_push_small.json"
 BAND = 0.10  # relative half-width of the accepted band around each recorded learned figure
 STATIC_RTOL = 1e-9  # the no-motion figures are pure numpy on fixed data
 METRICS = ("pos_err_cm", "rot_err_deg")
+RECORDED_METRICS = (*METRICS, "pos_err_cm_std", "rot_err_deg_std")  # means and spreads
 # bfloat16 vs float32 on this split (measured: means differ by < 0.1 %, single objects by at most
 # 0.82 mm / 0.21 deg); the bounds leave room for another CPU's bf16 kernels.
 BF16_MEAN_RTOL = 0.02
@@ -111,7 +113,7 @@ def _figures(entry: dict, metric: str) -> dict[str, float]:
     return figures
 
 
-@pytest.mark.parametrize("metric", METRICS)
+@pytest.mark.parametrize("metric", RECORDED_METRICS)
 @pytest.mark.parametrize("model", ["sqpdnet", "mlp"])
 def test_learned_figures_stay_within_the_band_of_the_recorded_ones(
     report: dict, recorded: dict, model: str, metric: str
@@ -126,7 +128,7 @@ def test_learned_figures_stay_within_the_band_of_the_recorded_ones(
         "re-record docs/results/shipped_models_push_small.json (see the module docstring)")
 
 
-@pytest.mark.parametrize("metric", METRICS)
+@pytest.mark.parametrize("metric", RECORDED_METRICS)
 def test_no_motion_figures_reproduce_exactly(report: dict, recorded: dict, metric: str) -> None:
     now = _figures(report["models"]["static"], metric)
     then = _figures(recorded["models"]["static"], metric)
