@@ -13,6 +13,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 
+from sqpd_ros.client import ServiceTimeoutError, call_service
+
 
 @dataclass
 class RosClient:
@@ -30,12 +32,14 @@ class RosClient:
             self.executor.spin_once(timeout_sec=0.05)
         return True
 
-    def call(self, client, request, timeout: float = 30.0):
-        """Call a service and return its response; fails the test on timeout."""
-        future = client.call_async(request)
-        if not self.spin_until(future.done, timeout):
-            pytest.fail(f"no response from {client.srv_name} within {timeout} s")
-        return future.result()
+    def call(self, client, request, timeout: float = 30.0, resend_after: float = 10.0):
+        """Call a service and return its response (resending a request whose response Fast DDS
+        dropped, see :mod:`sqpd_ros.client`); fails the test on timeout."""
+        try:
+            return call_service(client, request, lambda t: self.executor.spin_once(timeout_sec=t),
+                                timeout=timeout, resend_after=resend_after)
+        except ServiceTimeoutError as err:
+            pytest.fail(str(err))
 
     def parameters(self, node_name: str,
                    timeout: float = 30.0) -> dict[str, tuple[object, ParameterDescriptor]]:

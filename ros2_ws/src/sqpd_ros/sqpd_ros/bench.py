@@ -27,6 +27,7 @@ from sqpd_core.geometry import pose_to_pos_quat, se2_pose
 from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates
 from sqpd_core.provenance import run_record
 from sqpd_interfaces.srv import PredictPush
+from sqpd_ros.client import call_service
 from sqpd_ros.conversions import superquadric_arrays, superquadric_msg
 
 TABLE_Z = CellGeometry.table_z  # the benchmark scene sits on the default cell's table
@@ -108,10 +109,9 @@ def run_bench(config: BenchConfig) -> dict:
             service_s, compute_ms = [], []
             for i in range(config.warmup + config.calls):
                 t0 = time.perf_counter()
-                future = client.call_async(request)
-                while not future.done():
-                    executor.spin_once(timeout_sec=0.01)
-                response = future.result()
+                response = call_service(client, request,
+                                        lambda t: executor.spin_once(timeout_sec=t),
+                                        timeout=60.0, resend_after=10.0)
                 if not response.success:
                     raise RuntimeError(f"{name}: {response.message}")
                 if i >= config.warmup:
