@@ -18,6 +18,9 @@ from sqpd_core.dynamics.static import StaticModel
 
 #: Backends that are trained networks: they accept ``checkpoint``, ``precision``, ``num_threads``.
 LEARNED_BACKENDS = ("sqpdnet", "mlp")
+#: Inference precisions of the learned backends (here, not in the torch module, so that a node
+#: can validate its parameters without importing torch).
+PRECISIONS = ("float32", "bfloat16")
 
 
 def _learned(kind: str) -> Callable[..., DynamicsModel]:

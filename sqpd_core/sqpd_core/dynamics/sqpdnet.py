@@ -48,11 +48,11 @@ from sqpd_core.dynamics.features import (
     shape_class_from_exponents,
 )
 from sqpd_core.dynamics.interface import ObjectSet, PushBatch
+from sqpd_core.dynamics.registry import PRECISIONS
 
 __all__ = [
     "CHECKPOINT_FORMAT",
     "MODEL_CLASSES",
-    "PRECISIONS",
     "LearnedDynamics",
     "MLPDynamics",
     "NetConfig",
@@ -71,11 +71,10 @@ CHECKPOINT_FORMAT = "sqpd-dynamics"
 CHECKPOINT_VERSION = 1
 MIN_FEATURE_STD = 0.02  # floor of input standard deviations (m or unitless): constant features
 MIN_DELTA_STD = 1e-3  # floor of the position-label standard deviation (m)
-# Inference precision. float32 is the default (and what the equivariance tests check).
-# bfloat16 runs the Linear layers under CPU autocast (fp32 accumulation): ~3x faster where the
-# CPU has native bf16 (AVX512-BF16 / AMX), slower where it has not; outputs differ from float32
-# by ~0.5 % relative.
-PRECISIONS = ("float32", "bfloat16")
+# Inference precision (PRECISIONS, owned by the torch-free registry). float32 is the default
+# (and what the equivariance tests check). bfloat16 runs the Linear layers under CPU autocast
+# (fp32 accumulation): ~3x faster where the CPU has native bf16 (AVX512-BF16 / AMX), slower where
+# it has not; outputs differ from float32 by ~0.5 % relative.
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,7 @@ from sqpd_core.dynamics import (
     parse_request,
     rollout,
 )
-from sqpd_core.dynamics.registry import is_learned
-from sqpd_core.dynamics.sqpdnet import PRECISIONS
+from sqpd_core.dynamics.registry import PRECISIONS, is_learned
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays
 from sqpd_ros.runner import ParameterError, declare, run_node
