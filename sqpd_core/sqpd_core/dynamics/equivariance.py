@@ -142,8 +142,8 @@ def numerical_equivariance(
 
     Args:
         model: any backend, or a bare :class:`PushDynamicsNet` (switched to eval mode and run
-            in float32 with :meth:`Normalization.identity` and each tuple's table height). A
-            backend with a ``table_z`` attribute must match every tuple's table.
+            in float32 with :meth:`Normalization.identity`); each tuple's table height
+            reaches it with the scene (:meth:`ObjectSet.before_push`).
         tuples: real push tuples (any object counts).
         num_transforms: transforms per tuple.
         rng: source of the transforms (default ``np.random.default_rng(0)``).

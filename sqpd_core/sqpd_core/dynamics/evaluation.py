@@ -76,8 +76,8 @@ def evaluate_model(
 ) -> dict[str, Any]:
     """Dynamics errors of any backend on push tuples (see the module docstring).
 
-    Every object counts, moved or not. A model with a ``table_z`` attribute must match each
-    tuple's table.
+    Every object counts, moved or not. Each tuple's table height reaches the model with its
+    scene (:meth:`ObjectSet.before_push`).
 
     Args:
         model: the backend (one ``predict`` call per tuple, K = 1).
