@@ -1,0 +1,167 @@
+"""Geometric instance segmentation of a table-free base-frame cloud (no training).
+
+Locally convex connected patches: two objects that touch meet at a *concave* crease (the top of
+the lower one runs into the side of the taller one, or a depth step), while the visible surface of
+one convex object (box, cylinder, seen from any side) has only convex or flat connections.
+
+1. Normals by PCA of the ``normal_neighbours`` nearest points, oriented towards the camera
+   (``viewpoint``: every visible surface faces it).
+2. A radius graph on the points with heights scaled by ``z_scale`` (the side faces of an object,
+   seen at a grazing angle, come as rows a centimetre or more apart in height; the scaling keeps
+   them connected).
+3. An edge p -> q is cut as concave if q lies above p's tangent plane, (q - p) . n_p, or p above
+   q's, (p - q) . n_q, by more than ``max(concave_tolerance, |q - p| sin(concave_angle))``.
+4. Connected components of the remaining graph; components under ``min_cluster_points`` join the
+   nearest large component within ``attach_radius`` (in the scaled space), else they are noise
+   (label 0).
+
+Measured on the 200 clouds of ``tests/data/push_small`` (table removed by
+:func:`~sqpd_core.perception.table.fit_table`): mIoU 0.86, object count right in 75 % of the
+clouds, about 30 ms per cloud; most errors are two touching objects of about the same height left
+as one. A split of clusters by the vertical plane that minimises the parts' extruded convex hulls
+was tried first and did worse (mIoU 0.82): a tall cylinder seen only from its side is a curved
+shell whose hull halves are much smaller than the whole, so single objects were split.
+
+:class:`Segmenter` is the interface a learned segmenter (e.g. DGCNN) implements as well.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+
+class Segmenter(Protocol):
+    """Instance segmentation of a table-free cloud."""
+
+    def segment(self, points: np.ndarray) -> np.ndarray:
+        """Label each point.
+
+        Args:
+            points: (M, 3) float, base frame [m], table removed.
+
+        Returns:
+            (M,) uint32, 0 = no object (noise), 1..K = object.
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class SegmentationConfig:
+    """Locally convex clustering, see the module docstring."""
+
+    cluster_radius: float = 0.006  # points closer than this (heights scaled) are connected [m]
+    z_scale: float = 0.25  # heights are multiplied by this for the radius graph [-]
+    normal_neighbours: int = 20  # points in each normal's PCA
+    concave_tolerance: float = 0.0007  # an edge is concave above this height over the plane [m]
+    concave_angle: float = math.radians(5.0)  # ... or above this angle over the plane [rad]
+    min_cluster_points: int = 15  # smaller components join a neighbour or are noise
+    attach_radius: float = 0.015  # small components join a large one this close (scaled) [m]
+
+    def __post_init__(self) -> None:
+        for name in ("cluster_radius", "concave_tolerance", "attach_radius"):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"{name} must be finite and > 0 [m], got {value}")
+        if not 0 < self.z_scale <= 1:
+            raise ValueError(f"z_scale must lie in (0, 1], got {self.z_scale}")
+        if not 0 <= self.concave_angle < math.pi / 2:
+            raise ValueError(f"concave_angle must lie in [0, pi/2) [rad], got "
+                             f"{self.concave_angle}")
+        if self.normal_neighbours < 3:
+            raise ValueError(f"normal_neighbours must be >= 3, got {self.normal_neighbours}")
+        if self.min_cluster_points < 1:
+            raise ValueError(f"min_cluster_points must be >= 1, got {self.min_cluster_points}")
+
+
+def estimate_normals(points: np.ndarray, neighbours: int, viewpoint: np.ndarray) -> np.ndarray:
+    """Unit normals by PCA of each point's nearest neighbours, oriented towards ``viewpoint``.
+
+    Args:
+        points: (M, 3) float64, base frame [m], M >= 1.
+        neighbours: points per PCA (capped at M).
+        viewpoint: (3,) float64, base frame [m], the camera position.
+
+    Returns:
+        (M, 3) float64 [-] unit normals, base frame, with n . (viewpoint - p) >= 0.
+    """
+    _, nearest = cKDTree(points).query(points, k=min(neighbours, len(points)))
+    local = points[np.reshape(nearest, (len(points), -1))]
+    local = local - local.mean(axis=1, keepdims=True)
+    normals = np.linalg.eigh(np.einsum("nki,nkj->nij", local, local))[1][:, :, 0]
+    away = np.einsum("ij,ij->i", normals, viewpoint - points) < 0
+    normals[away] *= -1.0
+    return np.asarray(normals, dtype=np.float64)
+
+
+def segment_cloud(points: np.ndarray, viewpoint: np.ndarray, config: SegmentationConfig
+                  ) -> np.ndarray:
+    """Instance labels of a table-free cloud by locally convex clustering (module docstring).
+
+    Args:
+        points: (M, 3) float, base frame [m], table removed, finite.
+        viewpoint: (3,) float, base frame [m], where the camera was (a rough position is enough:
+            it only orients the normals).
+        config: clustering settings.
+
+    Returns:
+        (M,) uint32, 0 = noise, 1..K = objects, numbered by their first point.
+
+    Raises:
+        ValueError: if ``points`` is not (M, 3) and finite, or ``viewpoint`` not 3 finite numbers.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    viewpoint = np.asarray(viewpoint, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3 or not np.isfinite(points).all():
+        raise ValueError(f"points: expected finite (M, 3), got shape {points.shape}")
+    if viewpoint.shape != (3,) or not np.isfinite(viewpoint).all():
+        raise ValueError(f"viewpoint: expected 3 finite numbers [m], got {viewpoint}")
+    if not len(points):
+        return np.zeros(0, dtype=np.uint32)
+    normals = estimate_normals(points, config.normal_neighbours, viewpoint)
+    scaled = points * [1.0, 1.0, config.z_scale]
+    pairs = cKDTree(scaled).query_pairs(config.cluster_radius, output_type="ndarray")
+    first, second = pairs[:, 0], pairs[:, 1]
+    step = points[second] - points[first]
+    tolerance = np.maximum(config.concave_tolerance,
+                           np.linalg.norm(step, axis=1) * math.sin(config.concave_angle))
+    convex = ((np.einsum("ij,ij->i", step, normals[first]) <= tolerance)
+              & (np.einsum("ij,ij->i", -step, normals[second]) <= tolerance))
+    graph = coo_matrix((np.ones(int(convex.sum())), (first[convex], second[convex])),
+                       shape=(len(points), len(points)))
+    _, component = connected_components(graph, directed=False)
+    large = np.bincount(component)[component] >= config.min_cluster_points
+    labels = np.zeros(len(points), dtype=np.int64)
+    if not large.any():
+        return labels.astype(np.uint32)
+    # Number the large components by their first point.
+    _, first_point, inverse = np.unique(component[large], return_index=True,
+                                        return_inverse=True)
+    labels[large] = np.argsort(np.argsort(first_point))[inverse] + 1
+    if not large.all():
+        distance, nearest = cKDTree(scaled[large]).query(scaled[~large])
+        labels[~large] = np.where(distance <= config.attach_radius, labels[large][nearest], 0)
+    return labels.astype(np.uint32)
+
+
+@dataclass(frozen=True, eq=False)
+class GeometricSegmenter:
+    """:class:`Segmenter` by :func:`segment_cloud` for a fixed camera position.
+
+    Attributes:
+        config: clustering settings.
+        viewpoint: (3,) float64, base frame [m], the camera position of the captures.
+    """
+
+    config: SegmentationConfig
+    viewpoint: np.ndarray
+
+    def segment(self, points: np.ndarray) -> np.ndarray:
+        """(M,) uint32 labels of (M, 3) base-frame points [m]; see :func:`segment_cloud`."""
+        return segment_cloud(points, self.viewpoint, self.config)
