@@ -41,6 +41,9 @@ def _run_plot_dataset(args: argparse.Namespace) -> int:
 
 def register_train(subparsers: argparse._SubParsersAction) -> None:
     """``sqpd train dynamics``: train SQPD-Net or the MLP baseline on generated tuples."""
+    from sqpd_core.dynamics.registry import LEARNED_BACKENDS
+    from sqpd_core.dynamics.train_config import LR_SCHEDULES, ORIENTATION_LOSSES, TrainConfig
+
     p = subparsers.add_parser("train", help="train a network on generated data",
                               description="Train a network on generated push tuples.")
     which = p.add_subparsers(dest="network", metavar="NETWORK", required=True)
@@ -51,24 +54,43 @@ def register_train(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--train", type=Path, required=True, help="training split directory")
     d.add_argument("--val", type=Path, required=True, help="validation split directory")
     d.add_argument("--out", type=Path, required=True, help="run directory")
-    d.add_argument("--model", choices=["sqpdnet", "mlp"], default="sqpdnet")
-    d.add_argument("--epochs", type=int, default=60, help="total epochs (default 60)")
-    d.add_argument("--batch-size", type=int, default=32, help="scenes per step (default 32)")
-    d.add_argument("--lr", type=float, default=5e-4, help="Adam learning rate (default 5e-4)")
-    d.add_argument("--noise-std", type=float, default=0.02,
-                   help="multiplicative training noise sigma (default 0.02; 0 = off)")
-    d.add_argument("--seed", type=int, default=1, help="seed (default 1)")
+    default = TrainConfig()
+    d.add_argument("--model", choices=LEARNED_BACKENDS, default=default.model)
+    d.add_argument("--epochs", type=int, default=default.epochs,
+                   help=f"total epochs (default {default.epochs})")
+    d.add_argument("--batch-size", type=int, default=default.batch_size,
+                   help=f"scenes per step (default {default.batch_size})")
+    d.add_argument("--lr", type=float, default=default.lr,
+                   help=f"Adam(W) peak learning rate (default {default.lr})")
+    d.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=default.lr_schedule,
+                   help=f"learning-rate schedule over the epochs (default {default.lr_schedule})")
+    d.add_argument("--weight-decay", type=float, default=default.weight_decay,
+                   help=f"AdamW decoupled weight decay (default {default.weight_decay})")
+    d.add_argument("--orientation-weight", type=float, default=default.orientation_weight,
+                   help=f"weight w of the orientation term (default {default.orientation_weight})")
+    d.add_argument("--orientation-loss", choices=ORIENTATION_LOSSES,
+                   default=default.orientation_loss,
+                   help=f"form of the orientation term (default {default.orientation_loss})")
+    d.add_argument("--noise-std", type=float, default=default.noise_std,
+                   help=f"multiplicative training noise sigma (default {default.noise_std}; "
+                        "0 = off)")
+    d.add_argument("--seed", type=int, default=default.seed,
+                   help=f"seed (default {default.seed})")
     d.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     d.add_argument("--fresh", action="store_true", help="ignore an existing last.pt")
     d.set_defaults(func=_run_train_dynamics)
 
 
 def _run_train_dynamics(args: argparse.Namespace) -> int:
-    from sqpd_core.dynamics.training import TrainConfig, train
+    from sqpd_core.dynamics.train_config import TrainConfig
+    from sqpd_core.dynamics.training import train
 
     config = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size,
-                         lr=args.lr, noise_std=args.noise_std, seed=args.seed,
-                         num_threads=args.threads)
+                         lr=args.lr, lr_schedule=args.lr_schedule,
+                         weight_decay=args.weight_decay,
+                         orientation_weight=args.orientation_weight,
+                         orientation_loss=args.orientation_loss, noise_std=args.noise_std,
+                         seed=args.seed, num_threads=args.threads)
     log = train(config, args.train, args.val, args.out, resume=not args.fresh)
     print(json.dumps({k: log[k] for k in ("best", "wall_time_s") if k in log}, indent=2))
     return 0
@@ -81,9 +103,11 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
     which = p.add_subparsers(dest="target", metavar="TARGET", required=True)
     d = which.add_parser(
         "dynamics", help="dynamics models: sqpdnet, mlp, pybullet, static",
-        description="Per-object position error |dxy_pred - dxy_gt| [cm] and wrapped orientation "
-                    "error [deg], mean ± std, overall and by object count, for every model on "
-                    "the same tuples; writes a PNG of representative predictions.")
+        description="Per-object position error |dxy_pred - dxy_gt| [cm], wrapped yaw error "
+                    "[deg] and symmetry-aware orientation error [deg], mean ± std, overall, on "
+                    "objects that moved and that did not, by object count and by shape class, "
+                    "for every model on the same tuples. Prints a table; --json writes every "
+                    "figure, --plot a PNG of representative predictions.")
     d.add_argument("--data", type=Path, required=True, help="test split directory")
     d.add_argument("--sqpdnet", type=Path, help="SQPD-Net checkpoint (default: the shipped one)")
     d.add_argument("--mlp", type=Path, help="MLP baseline checkpoint (default: the shipped one)")
@@ -99,7 +123,7 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
 def _run_eval_dynamics(args: argparse.Namespace) -> int:
     from sqpd_core.data.dataset import load_tuple, tuple_paths
     from sqpd_core.dynamics.checkpoints import shipped_checkpoint
-    from sqpd_core.dynamics.evaluation import evaluate_models
+    from sqpd_core.dynamics.evaluation import evaluate_models, report_table
     from sqpd_core.dynamics.plots import plot_predictions
     from sqpd_core.dynamics.registry import create_backend, is_learned
     from sqpd_core.provenance import run_record, write_json_atomic
@@ -117,7 +141,7 @@ def _run_eval_dynamics(args: argparse.Namespace) -> int:
     report = evaluate_models(models, tuples, progress=True)
     report["provenance"] = run_record(data={"split": args.data}, seed=None,
                                       checkpoints=checkpoints)
-    print(json.dumps(report, indent=2))
+    print(report_table(report))
     if args.json:
         write_json_atomic(args.json, report)
     if args.plot:

@@ -59,9 +59,11 @@ THREE = _scene([(0.38, 0.03, 0.4, (0.03, 0.04, 0.025), BOX),
 
 @pytest.fixture
 def predict(launch, ros):
-    """A live sqpdnet server; ``predict(objects, frame, horizon, actions)`` -> (K, H, N, 4, 4)."""
+    """A live sqpdnet server; ``predict(objects, frame, horizon, actions)`` -> (K, H, N, 4, 4).
+    It runs in float32, the precision of the stored golden poses (the default 'auto' may pick
+    bfloat16)."""
     server = launch("dynamics_server", "--ros-args", "-p", "backend:=sqpdnet",
-                    "-p", f"table_z:={TABLE_Z}")
+                    "-p", "precision:=float32", "-p", f"table_z:={TABLE_Z}")
     client = ros.node.create_client(PredictPush, "/sqpd/predict_push")
     assert ros.spin_until(client.service_is_ready, 60.0), server.log()
 

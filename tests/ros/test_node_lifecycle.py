@@ -38,6 +38,8 @@ BAD_PARAMETERS = [
     ("dynamics_server", ["backend:=nope"], "backend", "'nope'"),
     ("dynamics_server", ["precision:=float16"], "precision", "'float16'"),
     ("dynamics_server", ["max_objects:=0"], "max_objects", "0"),
+    ("dynamics_server", ["device:=tpu"], "device", "'tpu'"),
+    ("dynamics_server", ["num_threads:=-1"], "num_threads", "-1"),
     ("dynamics_server", ["checkpoint:=/nonexistent/sqpdnet.pt"], "checkpoint",
      "'/nonexistent/sqpdnet.pt'"),
 ]

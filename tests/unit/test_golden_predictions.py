@@ -102,7 +102,7 @@ def predicted_arrays(model, scene: tuple[ObjectSet, PushBatch]) -> dict[str, np.
 
 @pytest.fixture(scope="module", params=["sqpdnet", "mlp"])
 def model(request):
-    return create_backend(request.param, num_threads=1)  # K <= 3: one thread is plenty
+    return create_backend(request.param, num_threads=1, precision="float32")  # the stored values
 
 
 @pytest.mark.parametrize("scene", sorted(SCENES))

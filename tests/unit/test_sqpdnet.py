@@ -328,7 +328,7 @@ def test_checkpoint_round_trip_is_weights_only_and_exact(tmp_path: Path) -> None
         model.net, norm, {"command": "test", "seed": 4}))
     raw = torch.load(path, weights_only=True)
     assert raw["model"] == "mlp" and raw["provenance"]["seed"] == 4
-    loaded = load_model(path)
+    loaded = load_model(path, precision="float32")  # the precision of ``model``
     objects = _tricky_scene()
     push = PushBatch(np.array([[0.3, 0.0, TABLE_Z + 0.02]]), np.array([0.1]))
     np.testing.assert_array_equal(loaded.predict(objects.poses[None], objects, push),
@@ -431,7 +431,7 @@ def test_dataset_labels_and_augmentation(splits) -> None:
     tuples = list(iter_split(splits["val"]))
     shift = np.concatenate([np.linalg.norm(t.poses_after[:, :2, 3] - t.poses_before[:, :2, 3],
                                            axis=1) for t in tuples])
-    _, target = dataset.all_samples()
+    _, target, _ = dataset.all_samples()
     np.testing.assert_allclose(target[:, :2].norm(dim=1).numpy(), shift, atol=1e-6)
 
     features = dataset.features

@@ -19,6 +19,7 @@ from sqpd_core.dynamics.features import (
     motion_labels,
 )
 from sqpd_core.superquadrics import EXPONENT_MIN
+from sqpd_core.superquadrics.symmetry import shape_symmetry, yaw_symmetry_order
 
 __all__ = ["PushSampleDataset"]
 
@@ -31,11 +32,19 @@ class PushSampleDataset:
         targets: (S, N, 3) float32 labels ``(dx [m], dy [m], dtheta [rad])`` in the model's
             frame (aligned body frame of the pose before the push for SQPD-Net, base frame for
             the baseline); zero for padding.
+        yaw_order: (S, N) int64 yaw symmetry order of each object before the push
+            (:func:`~sqpd_core.superquadrics.symmetry.yaw_symmetry_order`: 0 = round about the
+            vertical, else 1, 2 or 4), for the symmetry-aware loss; 1 for padding.
     """
 
-    def __init__(self, features: SceneFeatures, targets: torch.Tensor) -> None:
+    def __init__(self, features: SceneFeatures, targets: torch.Tensor,
+                 yaw_order: torch.Tensor) -> None:
+        if yaw_order.shape != targets.shape[:2]:
+            raise ValueError(f"yaw_order: expected {tuple(targets.shape[:2])}, "
+                             f"got {tuple(yaw_order.shape)}")
         self.features = features
         self.targets = targets
+        self.yaw_order = yaw_order
 
     @classmethod
     def from_tuples(cls, tuples: Sequence[PushTuple], frame: FeatureFrame) -> PushSampleDataset:
@@ -47,8 +56,13 @@ class PushSampleDataset:
         poses_after = poses_before.copy()
         sizes, exponents = np.ones((s, n, 3)), np.full((s, n, 2), EXPONENT_MIN)
         shape_class, mask = np.zeros((s, n), np.uint8), np.zeros((s, n), bool)
+        yaw_order = np.ones((s, n), np.int64)
         for row, t in enumerate(tuples):
             m = t.num_objects
+            yaw_order[row, :m] = [
+                yaw_symmetry_order(t.poses_before[i, :3, :3],
+                                   shape_symmetry(t.sizes[i], float(t.e1[i]), float(t.e2[i])))
+                for i in range(m)]
             poses_before[row, :m], poses_after[row, :m] = t.poses_before, t.poses_after
             sizes[row, :m] = t.sizes
             exponents[row, :m] = np.stack([t.e1, t.e2], axis=-1)
@@ -60,7 +74,8 @@ class PushSampleDataset:
         )
         labels = motion_labels(aligned.poses, aligned.apply(poses_after), frame)
         labels = np.where(mask[..., None], labels, 0.0)
-        return cls(features, torch.from_numpy(labels.astype(np.float32)))
+        return cls(features, torch.from_numpy(labels.astype(np.float32)),
+                   torch.from_numpy(yaw_order))
 
     @classmethod
     def from_dir(
@@ -87,11 +102,13 @@ class PushSampleDataset:
         f = self.features
         return PushSampleDataset(
             SceneFeatures(f.objects.to(device), f.action.to(device), f.mask.to(device)),
-            self.targets.to(device))
+            self.targets.to(device), self.yaw_order.to(device))
 
-    def all_samples(self) -> tuple[EgoBatch, torch.Tensor]:
-        """Every ego sample (un-augmented) and its (B, 3) float32 label."""
-        return self.features.egos(), self.targets[self.features.mask]
+    def all_samples(self) -> tuple[EgoBatch, torch.Tensor, torch.Tensor]:
+        """Every ego sample (un-augmented), its (B, 3) float32 label and (B,) int64 yaw
+        symmetry order."""
+        mask = self.features.mask
+        return self.features.egos(), self.targets[mask], self.yaw_order[mask]
 
     def iter_batches(
         self,
@@ -99,7 +116,7 @@ class PushSampleDataset:
         *,
         generator: torch.Generator | None = None,
         noise_std: float = 0.0,
-    ) -> Iterator[tuple[EgoBatch, torch.Tensor]]:
+    ) -> Iterator[tuple[EgoBatch, torch.Tensor, torch.Tensor]]:
         """Batches of ``batch_size`` scenes, flattened to their real egos.
 
         Args:
@@ -110,7 +127,7 @@ class PushSampleDataset:
                 ``generator``); 0 = no augmentation.
 
         Yields:
-            (ego batch, (B, 3) float32 labels).
+            (ego batch, (B, 3) float32 labels, (B,) int64 yaw symmetry orders).
         """
         if noise_std > 0.0 and generator is None:
             raise ValueError("augmentation needs a generator")
@@ -122,4 +139,5 @@ class PushSampleDataset:
             features = self.features.select(index)
             if generator is not None and noise_std > 0.0:
                 features = augment(features, noise_std, generator)
-            yield features.egos(), self.targets[index][features.mask]
+            yield (features.egos(), self.targets[index][features.mask],
+                   self.yaw_order[index][features.mask])

@@ -227,7 +227,7 @@ def fit_single_tuple(
         torch.manual_seed(seed)
         net = build_net(kind)
     normalization = Normalization.identity()
-    egos, target = PushSampleDataset.from_tuples([item], net.frame).all_samples()
+    egos, target, _ = PushSampleDataset.from_tuples([item], net.frame).all_samples()
     optimizer = torch.optim.Adam(net.parameters(), lr=lr)
     net.train()
     for _ in range(steps):

@@ -16,17 +16,23 @@ from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_core.dynamics.interface import DynamicsModel
 from sqpd_core.dynamics.static import StaticModel
 
-#: Backends that are trained networks: they accept ``checkpoint``, ``precision``, ``num_threads``.
+#: Backends that are trained networks: they accept ``checkpoint``, ``precision``,
+#: ``num_threads`` and ``device``.
 LEARNED_BACKENDS = ("sqpdnet", "mlp")
 #: Inference precisions of the learned backends (here, not in the torch module, so that a node
-#: can validate its parameters without importing torch).
-PRECISIONS = ("float32", "bfloat16")
+#: can validate its parameters without importing torch). 'auto' is bfloat16 where the device
+#: runs it natively (CPU AVX512-BF16 / AMX, CUDA compute capability >= 8), else float32.
+PRECISIONS = ("auto", "float32", "bfloat16")
+#: The precision of deployed models (loaded checkpoints, the dynamics_server default).
+DEFAULT_PRECISION = "auto"
+#: Devices a learned backend can run on.
+DEVICES = ("cpu", "cuda")
 
 
 def _learned(kind: str) -> Callable[..., DynamicsModel]:
-    """Factory of a learned backend: ``(checkpoint=None, precision='float32',
-    num_threads=None)`` -> the model in that checkpoint (None or '' = the shipped one), which
-    must be of ``kind``."""
+    """Factory of a learned backend: ``(checkpoint=None, precision='auto', num_threads=None,
+    device='cpu')`` -> the model in that checkpoint (None or '' = the shipped one), which must
+    be of ``kind``."""
 
     def factory(checkpoint: str | Path | None = None, **options: Any) -> DynamicsModel:
         # Imported here so that the torch-free backends do not pay for importing torch.
@@ -55,6 +61,20 @@ def available_backends() -> list[str]:
     return sorted(set(_BUILTIN) | set(_plugins()))
 
 
+def torch_threads() -> int:
+    """torch's intra-op thread count in this process (imports torch)."""
+    import torch
+
+    return int(torch.get_num_threads())
+
+
+def cuda_available() -> bool:
+    """Whether torch sees a CUDA device (imports torch)."""
+    import torch
+
+    return bool(torch.cuda.is_available())
+
+
 def is_learned(name: str) -> bool:
     """Whether backend ``name`` is a trained network (takes checkpoint/precision/threads)."""
     return name in LEARNED_BACKENDS
@@ -63,8 +83,8 @@ def is_learned(name: str) -> bool:
 def create_backend(name: str, **options: Any) -> DynamicsModel:
     """Build the backend called ``name`` with its keyword ``options``.
 
-    Learned backends take ``checkpoint`` (None or '' = shipped), ``precision`` and
-    ``num_threads``; the others take none of these, and passing them is an error.
+    Learned backends take ``checkpoint`` (None or '' = shipped), ``precision``, ``num_threads``
+    and ``device``; the others take none of these, and passing them is an error.
     """
     plugins = _plugins()
     try:

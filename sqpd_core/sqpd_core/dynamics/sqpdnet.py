@@ -25,6 +25,7 @@ normalisation tensors and provenance (command, seed, data, commit, date).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -48,7 +49,7 @@ from sqpd_core.dynamics.features import (
     shape_class_from_exponents,
 )
 from sqpd_core.dynamics.interface import ObjectSet, PushBatch
-from sqpd_core.dynamics.registry import PRECISIONS
+from sqpd_core.dynamics.registry import DEFAULT_PRECISION, DEVICES, PRECISIONS
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -71,10 +72,11 @@ CHECKPOINT_FORMAT = "sqpd-dynamics"
 CHECKPOINT_VERSION = 1
 MIN_FEATURE_STD = 0.02  # floor of input standard deviations (m or unitless): constant features
 MIN_DELTA_STD = 1e-3  # floor of the position-label standard deviation (m)
-# Inference precision (PRECISIONS, owned by the torch-free registry). float32 is the default
-# (and what the equivariance tests check). bfloat16 runs the Linear layers under CPU autocast
-# (fp32 accumulation): ~3x faster where the CPU has native bf16 (AVX512-BF16 / AMX), slower where
-# it has not; outputs differ from float32 by ~0.5 % relative.
+# Inference precision (PRECISIONS, owned by the torch-free registry). 'auto' (the default) is
+# bfloat16 where the device runs it natively, else float32 (what the equivariance tests check).
+# bfloat16 runs the Linear layers under autocast (fp32 accumulation): ~3x faster where the CPU
+# has native bf16 (AVX512-BF16 / AMX), slower where it has not; outputs differ from float32 by
+# ~0.5 % relative.
 
 
 @dataclass(frozen=True)
@@ -131,7 +133,7 @@ def _mlp(dims: tuple[int, ...], slope: float, bias: bool = True) -> nn.Sequentia
     layers: list[nn.Module] = []
     for i, (d_in, d_out) in enumerate(zip(dims[:-1], dims[1:], strict=True)):
         if i:
-            layers.append(nn.LeakyReLU(slope))
+            layers.append(nn.LeakyReLU(slope, inplace=True))  # on its Linear's fresh output
         layers.append(nn.Linear(d_in, d_out, bias=bias))
     return nn.Sequential(*layers)
 
@@ -288,6 +290,43 @@ def predict_deltas(
     return position * n.delta_std + n.delta_mean, direction
 
 
+def native_bfloat16(device: str) -> bool:
+    """Whether ``device`` ('cpu' or 'cuda') computes bfloat16 natively (CPU: oneDNN's check for
+    AVX512-BF16 / AMX; CUDA: compute capability >= 8)."""
+    if device == "cuda":
+        return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
+    return bool(torch.backends.mkldnn.is_available()
+                and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+def resolve_precision(precision: str, device: str = "cpu") -> str:
+    """The precision ``precision`` stands for on ``device``: 'auto' becomes 'bfloat16' where
+    :func:`native_bfloat16`, else 'float32'; the others stay as they are."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
+    if precision == "auto":
+        return "bfloat16" if native_bfloat16(device) else "float32"
+    return precision
+
+
+def resolve_device(device: str) -> str:
+    """Check that ``device`` is one of :data:`DEVICES` and usable by this torch."""
+    if device not in DEVICES:
+        raise ValueError(f"device: expected one of {DEVICES}, got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda': torch sees no CUDA device here "
+                         f"(torch {torch.__version__}); use device 'cpu'")
+    return device
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask, else the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def predict_scene_motion(
     net: PushDynamicsNet,
     normalization: Normalization,
@@ -298,24 +337,29 @@ def predict_scene_motion(
     """Planar motion of every real object of K encoded scenes, in one forward pass.
 
     Args:
-        net: a CPU network.
-        normalization: its statistics (CPU).
-        features: the encoded scenes.
-        precision: one of :data:`PRECISIONS`.
+        net: the network, on the device where it runs ('cpu' or 'cuda').
+        normalization: its statistics, on the same device.
+        features: the encoded scenes (CPU tensors; moved to the network's device here).
+        precision: 'float32' or 'bfloat16' (:func:`resolve_precision` turns 'auto' into one).
 
     Returns:
         (K, N, 3) float64 ``(dx (m), dy (m), dtheta (rad))`` in the model's frame; NaN for
         padding.
     """
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
+    if precision not in PRECISIONS or precision == "auto":
+        raise ValueError(f"precision: expected 'float32' or 'bfloat16', got {precision!r}")
     bf16 = precision == "bfloat16"
+    device = next(net.parameters()).device
+    egos = features.egos()
+    if device.type != "cpu":
+        egos = EgoBatch(egos.ego.to(device), egos.objects.to(device),
+                        egos.object_mask.to(device), egos.action.to(device))
     with torch.inference_mode():
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            position, direction = predict_deltas(net, normalization, features.egos())
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+            position, direction = predict_deltas(net, normalization, egos)
         position, direction = position.double(), direction.double()
         dtheta = torch.atan2(direction[:, 1], direction[:, 0])
-        motion = torch.cat([position, dtheta[:, None]], dim=1).numpy()
+        motion = torch.cat([position, dtheta[:, None]], dim=1).cpu().numpy()
     out = np.full((*features.mask.shape, 3), np.nan)
     out[features.mask.numpy()] = motion
     return out
@@ -334,20 +378,24 @@ class LearnedDynamics:
         normalization: Normalization,
         *,
         precision: str = "float32",
+        device: str = "cpu",
         provenance: Mapping[str, Any] | None = None,
     ) -> None:
         """
         Args:
-            net: the network (moved to the CPU, switched to eval mode).
+            net: the network (moved to ``device``, switched to eval mode).
             normalization: its training-split statistics.
-            precision: inference precision, one of :data:`PRECISIONS`.
+            precision: inference precision, one of :data:`PRECISIONS` ('auto' is resolved
+                here; :attr:`precision` is the one used). float32 by default: a network built
+                in code (the equivariance study) is checked exactly; loaded checkpoints default
+                to :data:`DEFAULT_PRECISION` (:func:`load_model`).
+            device: 'cpu' or 'cuda' (:data:`DEVICES`).
             provenance: where the weights came from (checkpoint metadata), for reports.
         """
-        if precision not in PRECISIONS:
-            raise ValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
-        self.net = net.cpu().eval()
-        self.normalization = normalization.to("cpu")
-        self.precision = precision
+        self.device = resolve_device(device)
+        self.precision = resolve_precision(precision, self.device)
+        self.net = net.to(self.device).eval()
+        self.normalization = normalization.to(self.device)
         self.provenance = dict(provenance or {})
         self.name = net.kind
 
@@ -413,20 +461,25 @@ def save_checkpoint(path: Path, payload: Mapping[str, Any]) -> Path:
 def load_model(
     path: str | Path,
     *,
-    precision: str = "float32",
+    precision: str = DEFAULT_PRECISION,
     num_threads: int | None = None,
+    device: str = "cpu",
     expected_kind: str | None = None,
 ) -> LearnedDynamics:
     """Load a checkpoint written by :func:`save_checkpoint` (``weights_only=True``).
 
     Args:
         path: checkpoint file (``best.pt`` / ``last.pt`` of a training run).
-        precision: inference precision, one of :data:`PRECISIONS`.
-        num_threads: if given, ``torch.set_num_threads`` (process-wide) for inference.
+        precision: inference precision, one of :data:`PRECISIONS` (default
+            :data:`DEFAULT_PRECISION`).
+        num_threads: if given, ``torch.set_num_threads`` (process-wide) for inference; 0 = every
+            CPU this process may use (:func:`usable_cpus`).
+        device: 'cpu' or 'cuda'.
         expected_kind: if given, the model kind the caller asked for ('sqpdnet' / 'mlp').
 
     Raises:
-        ValueError: not a dynamics checkpoint, unsupported version, or the wrong model kind.
+        ValueError: not a dynamics checkpoint, unsupported version, the wrong model kind, a
+            negative thread count, or an unusable device.
     """
     data = torch.load(Path(path), map_location="cpu", weights_only=True)
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
@@ -437,8 +490,12 @@ def load_model(
     if expected_kind is not None and data["model"] != expected_kind:
         raise ValueError(f"{path}: holds a {data['model']!r} model, not {expected_kind!r}")
     if num_threads is not None:
-        torch.set_num_threads(int(num_threads))
+        if int(num_threads) < 0:
+            raise ValueError(f"num_threads: expected >= 0 (0 = every usable CPU), "
+                             f"got {num_threads}")
+        torch.set_num_threads(int(num_threads) or usable_cpus())
     net = build_net(data["model"], NetConfig.from_dict(data["net_config"]))
     net.load_state_dict(data["state_dict"])
     return LearnedDynamics(net, Normalization.from_dict(data["normalization"]),
-                           precision=precision, provenance=data.get("provenance"))
+                           precision=precision, device=device,
+                           provenance=data.get("provenance"))

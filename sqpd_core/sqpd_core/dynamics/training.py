@@ -26,8 +26,7 @@ import torch
 from tqdm.auto import tqdm
 
 from sqpd_core.dynamics.dataset import PushSampleDataset
-from sqpd_core.dynamics.features import FeatureFrame
-from sqpd_core.dynamics.loss import ORIENTATION_LOSSES, push_loss
+from sqpd_core.dynamics.loss import push_loss
 from sqpd_core.dynamics.plots import plot_loss_curves
 from sqpd_core.dynamics.sqpdnet import (
     MODEL_CLASSES,
@@ -38,6 +37,7 @@ from sqpd_core.dynamics.sqpdnet import (
     predict_deltas,
     save_checkpoint,
 )
+from sqpd_core.dynamics.train_config import TrainConfig
 from sqpd_core.provenance import run_record, utc_now, write_json_atomic
 
 __all__ = [
@@ -57,71 +57,6 @@ LOG_FILE = "train_log.json"
 CURVE_FILE = "loss_curve.png"
 # Fields that may change between a run and its resumption (they do not change the result).
 _RESUMABLE_CHANGES = {"epochs", "device", "num_threads", "eval_batch_size"}
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Hyper-parameters of one training run (defaults: appendix C.2 / reference config).
-
-    Attributes:
-        model: 'sqpdnet' (SE(2)-equivariant, object-frame inputs) or 'mlp' (world frame).
-        epochs: total passes over the training split, counting epochs done before a resume.
-        batch_size: scenes (push tuples) per optimiser step; each gives 1-4 ego samples.
-        lr: Adam learning rate (no weight decay, no schedule).
-        orientation_weight: w of the loss (position term in m^2, orientation term unitless).
-        orientation_loss: 'cosine' = 1 - cos(dtheta error) (appendix eq. 11) or
-            'squared_cosine' = (1 - cos)^2 (the reference code).
-        noise_std: sigma of the multiplicative N(1, sigma) noise on the non-ego poses and on
-            every shape parameter (training split only); 0 disables it.
-        grad_clip_norm: max global L2 norm of the gradient, clipped after backward; None = off.
-        seed: seeds the initialisation, the shuffling and the noise.
-        device: torch device for training ('cpu'; 'cuda' where available).
-        num_threads: torch intra-op threads while training (restored afterwards); None keeps
-            the current setting. 1 is as fast for the small batches and robust on a loaded CPU.
-        eval_batch_size: scenes per validation forward pass (speed only).
-    """
-
-    model: str = "sqpdnet"
-    epochs: int = 500
-    batch_size: int = 8
-    lr: float = 5e-4
-    orientation_weight: float = 0.1
-    orientation_loss: str = "cosine"
-    noise_std: float = 0.02
-    grad_clip_norm: float | None = None
-    seed: int = 1
-    device: str = "cpu"
-    num_threads: int | None = None
-    eval_batch_size: int = 256
-
-    def __post_init__(self) -> None:
-        if self.model not in MODEL_CLASSES:
-            raise ValueError(f"model: expected one of {sorted(MODEL_CLASSES)}, got {self.model!r}")
-        if self.orientation_loss not in ORIENTATION_LOSSES:
-            raise ValueError(f"orientation_loss: expected one of {ORIENTATION_LOSSES}, "
-                             f"got {self.orientation_loss!r}")
-        for name in ("epochs", "batch_size", "eval_batch_size"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name}: expected an integer >= 1, got {getattr(self, name)}")
-        if not (math.isfinite(self.lr) and self.lr > 0.0):
-            raise ValueError(f"lr: expected a finite value > 0, got {self.lr}")
-        if not (math.isfinite(self.orientation_weight) and self.orientation_weight >= 0.0):
-            raise ValueError(f"orientation_weight: expected >= 0, got {self.orientation_weight}")
-        if not (0.0 <= self.noise_std < 0.5):
-            raise ValueError(f"noise_std: expected in [0, 0.5), got {self.noise_std}")
-        if self.grad_clip_norm is not None and not self.grad_clip_norm > 0.0:
-            raise ValueError(f"grad_clip_norm: expected > 0 or None, got {self.grad_clip_norm}")
-        if self.num_threads is not None and self.num_threads < 1:
-            raise ValueError(f"num_threads: expected >= 1 or None, got {self.num_threads}")
-        try:
-            torch.device(self.device)
-        except RuntimeError as err:
-            raise ValueError(f"device: {err}") from None
-
-    @property
-    def frame(self) -> FeatureFrame:
-        """The feature frame of :attr:`model`."""
-        return MODEL_CLASSES[self.model].frame
 
 
 @dataclass
@@ -185,8 +120,9 @@ def _train(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     device = torch.device(config.device)
-    train_set = PushSampleDataset.from_dir(train_dir, config.frame, progress=progress)
-    val_set = PushSampleDataset.from_dir(val_dir, config.frame, progress=progress)
+    frame = MODEL_CLASSES[config.model].frame
+    train_set = PushSampleDataset.from_dir(train_dir, frame, progress=progress)
+    val_set = PushSampleDataset.from_dir(val_dir, frame, progress=progress)
     provenance = run_record(data={"train": Path(train_dir), "val": Path(val_dir)},
                             seed=config.seed, command=command)
     provenance |= {"num_train_tuples": train_set.num_scenes,
@@ -200,6 +136,8 @@ def _train(
                   total=config.epochs, desc=f"train {config.model}", disable=not progress)
     for epoch in epochs:
         epoch_start = time.perf_counter()
+        for group in state.optimizer.param_groups:
+            group["lr"] = config.learning_rate(epoch)
         losses = _train_epoch(state, train_set, config, f"epoch {epoch + 1}", progress)
         val = _validation_loss(state.net, state.normalization, val_set, config)
         state.history.append({
@@ -244,7 +182,8 @@ def _initial_state(
     with torch.random.fork_rng():  # seeded init without touching the caller's global RNG
         torch.manual_seed(config.seed)
         net = build_net(config.model).to(device)
-    optimizer = torch.optim.Adam(net.parameters(), lr=config.lr, fused=True)  # one kernel/step
+    optimizer = torch.optim.AdamW(net.parameters(), lr=config.lr,  # fused: one kernel/step
+                                  weight_decay=config.weight_decay, fused=True)
     generator = torch.Generator().manual_seed(config.seed)
     history: list[dict[str, Any]] = []
     if last_path is not None and last_path.exists():
@@ -257,7 +196,7 @@ def _initial_state(
         history = list(saved["training"]["history"])
         logger.info("resuming %s after epoch %d", last_path, len(history))
     else:
-        egos, target = train_set.all_samples()
+        egos, target, _ = train_set.all_samples()
         normalization = Normalization.fit(egos, target[:, :2])
     return _RunState(net, normalization.to(device), optimizer, generator, history)
 
@@ -272,11 +211,12 @@ def _train_epoch(
     sums, count = np.zeros(3), 0
     batches = train_set.iter_batches(config.batch_size, generator=state.generator,
                                      noise_std=config.noise_std)
-    for egos, target in tqdm(batches, total=math.ceil(train_set.num_scenes / config.batch_size),
-                             desc=desc, leave=False, disable=not progress):
+    for egos, target, order in tqdm(batches,
+                                    total=math.ceil(train_set.num_scenes / config.batch_size),
+                                    desc=desc, leave=False, disable=not progress):
         losses = push_loss(*predict_deltas(state.net, state.normalization, egos), target,
                            orientation_weight=config.orientation_weight,
-                           orientation_loss=config.orientation_loss)
+                           orientation_loss=config.orientation_loss, yaw_order=order)
         state.optimizer.zero_grad(set_to_none=True)
         losses[0].backward()
         if config.grad_clip_norm is not None:
@@ -296,10 +236,10 @@ def _validation_loss(
     net.eval()
     sums, count = np.zeros(3), 0
     with torch.inference_mode():
-        for egos, target in dataset.iter_batches(config.eval_batch_size):
+        for egos, target, order in dataset.iter_batches(config.eval_batch_size):
             losses = push_loss(*predict_deltas(net, normalization, egos), target,
                                orientation_weight=config.orientation_weight,
-                               orientation_loss=config.orientation_loss)
+                               orientation_loss=config.orientation_loss, yaw_order=order)
             sums += len(target) * np.array([float(x) for x in losses])
             count += len(target)
     loss, position, orientation = (float(x) for x in sums / count)
@@ -327,8 +267,11 @@ def _save_epoch(
 def _check_resumable(saved: dict[str, Any], config: TrainConfig, path: Path) -> None:
     """Raise ValueError if ``config`` differs from the run in ``path`` beyond resumable fields."""
     current = asdict(config)
-    changed = sorted(k for k in current if k not in _RESUMABLE_CHANGES
-                     and saved.get(k) != current[k])
+    resumable = _RESUMABLE_CHANGES - ({"epochs"} if config.lr_schedule != "constant" else set())
+    # Runs saved before a field existed ran with its default.
+    defaults = asdict(TrainConfig())
+    changed = sorted(k for k in current if k not in resumable
+                     and saved.get(k, defaults[k]) != current[k])
     if changed:
         details = ", ".join(f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in changed)
         raise ValueError(f"{path}: cannot resume with a different config ({details}); "

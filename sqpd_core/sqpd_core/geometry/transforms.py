@@ -55,7 +55,9 @@ def _as_array(x: ArrayLike, tail: tuple[int, ...], name: str) -> FloatArray:
 def _check_rotation(R: FloatArray, name: str, atol: float = 1e-6) -> None:
     """Raise ValueError unless every ``R[..., :, :]`` is orthonormal with det +1."""
     gram_err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3))
-    if R.size and (np.max(gram_err) > atol or np.min(np.linalg.det(R)) <= 0.0):
+    # det R as the triple product of the rows (several times faster than an LU per matrix).
+    det = np.einsum("...i,...i->...", np.cross(R[..., 0, :], R[..., 1, :]), R[..., 2, :])
+    if R.size and (np.max(gram_err) > atol or np.min(det) <= 0.0):
         raise ValueError(
             f"{name}: expected proper rotation matrices (R^T R = I, det R = +1 within {atol})"
         )

@@ -7,8 +7,9 @@ dynamics_server:
   ros__parameters:
     backend: sqpdnet         # sqpdnet | mlp | pybullet | static
     checkpoint: ""           # sqpdnet/mlp weights file; "" = the one shipped in sqpd_core/assets
-    precision: float32       # float32 | bfloat16 (faster on CPUs with AMX)
-    num_threads: 1           # torch threads, 1..256; 1 avoids stalls when nodes share the CPU
+    precision: auto          # auto | float32 | bfloat16; auto = bf16 where the device has it natively
+    num_threads: 0           # torch threads, 0..256; 0 = every CPU the process may use
+    device: cpu              # cpu | cuda (a CUDA build of torch and a GPU)
     table_z: 0.243           # table top height, base frame [m], -1.0..1.5; measure it on the cell
     max_objects: 16          # largest scene accepted per request (N), 1..64
     max_action_rows: 20000   # largest K*H accepted per request, 1..1000000

@@ -1,8 +1,11 @@
 """``sqpd bench``: latency of ``/sqpd/predict_push`` over Fast DDS next to the in-process call.
 
-Starts ``dynamics_server`` as its own process (the installed executable), builds a 4-object scene
-and K·H candidate pushes with the D.1 sampler, then times round trips from a client node and the
-same request handled in-process (parse + rollout + flattening, no transport).
+For each inference setting (by default the node's defaults, then float32 on 1 thread for
+comparison) it starts ``dynamics_server`` as its own process (the installed executable), builds
+a 4-object scene and K·H candidate pushes with the D.1 sampler, then times round trips from a
+client node and the same request handled in-process (parse + rollout + flattening, no
+transport). The report names each setting as asked and as resolved (the precision 'auto' chose,
+the thread count 0 gave).
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import shutil
 import signal
 import subprocess
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import rclpy
@@ -22,7 +25,7 @@ from sqpd_core.cell import CellGeometry
 from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics import create_backend, flat_poses, parse_request, rollout
 from sqpd_core.dynamics.checkpoints import shipped_checkpoint
-from sqpd_core.dynamics.registry import is_learned
+from sqpd_core.dynamics.registry import is_learned, torch_threads
 from sqpd_core.geometry import pose_to_pos_quat, se2_pose
 from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates
 from sqpd_core.provenance import run_record
@@ -35,13 +38,29 @@ CASES = {"K300_H1_N4": (300, 1, 4), "K500_H3_N4": (500, 3, 4)}
 
 
 @dataclass(frozen=True)
+class BenchSettings:
+    """One inference setting of a learned backend (the dynamics_server parameters)."""
+
+    precision: str = "auto"  # PRECISIONS
+    num_threads: int = 0  # torch threads; 0 = every usable CPU
+    device: str = "cpu"  # DEVICES
+
+    @property
+    def label(self) -> str:
+        return f"{self.precision}_{self.num_threads}thr_{self.device}"
+
+
+#: The node's defaults, then the float32 single-thread reference.
+DEFAULT_SETTINGS = (BenchSettings(), BenchSettings("float32", 1, "cpu"))
+
+
+@dataclass(frozen=True)
 class BenchConfig:
     """What to benchmark."""
 
     backend: str = "sqpdnet"
     checkpoint: str = ""  # '' = shipped
-    precision: str = "float32"
-    num_threads: int = 1
+    settings: tuple[BenchSettings, ...] = DEFAULT_SETTINGS  # learned backends only
     calls: int = 100  # timed calls per case
     warmup: int = 10
 
@@ -71,24 +90,43 @@ def _percentiles(times_s: list[float]) -> tuple[float, float]:
 
 
 def run_bench(config: BenchConfig) -> dict:
-    """Measure every case; returns ``{"predict_push": {case: {...}}, "config": {...}}``."""
+    """Measure every case under every setting (one setting for a backend that is not learned).
+
+    Returns:
+        ``{"runs": [{"settings": {"precision", "num_threads", "device", "resolved_precision",
+        "resolved_threads"}, "predict_push": {case: {...}}}, ...], "predict_push": the first
+        run's cases, "config": {...}, ...}``.
+    """
     checkpoint = config.checkpoint
     learned = is_learned(config.backend)
     if learned and not checkpoint:
         checkpoint = str(shipped_checkpoint(config.backend))
+    runs = [_run_setting(config, checkpoint, settings)
+            for settings in (config.settings if learned else (None,))]
+    return {"runs": runs, "predict_push": runs[0]["predict_push"],
+            "config": {"backend": config.backend, "checkpoint": checkpoint,
+                       "calls": config.calls, "warmup": config.warmup,
+                       "cpu_count": os.cpu_count()},
+            "scene_seeds": {name: k + h for name, (k, h, _) in CASES.items()},
+            "provenance": run_record(data={}, seed=None,
+                                     checkpoints={config.backend: checkpoint} if learned else {})}
+
+
+def _run_setting(config: BenchConfig, checkpoint: str, settings: BenchSettings | None) -> dict:
+    """Every case with one server started under ``settings`` (None: not a learned backend)."""
     executable = shutil.which("dynamics_server")
     if executable is None:
         raise RuntimeError("dynamics_server is not on PATH: `source env.sh` after `make setup`")
     argv = [executable, "--ros-args", "-p", f"backend:={config.backend}",
-            "-p", f"precision:={config.precision}", "-p", f"num_threads:={config.num_threads}",
             "-p", f"table_z:={TABLE_Z}"]
-    if learned:
-        argv += ["-p", f"checkpoint:={checkpoint}"]
+    options: dict = {}
+    if settings is not None:
+        options = {"checkpoint": checkpoint, "precision": settings.precision,
+                   "num_threads": settings.num_threads, "device": settings.device}
+        argv += [arg for name, value in options.items() for arg in ("-p", f"{name}:={value}")]
+    model = create_backend(config.backend, **options)  # before the server: a bad setting fails
     server = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                               start_new_session=True)
-    options = ({"checkpoint": checkpoint, "precision": config.precision,
-                "num_threads": config.num_threads} if learned else {})
-    model = create_backend(config.backend, **options)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node(f"sqpd_bench_{os.getpid()}", context=context)
@@ -140,8 +178,24 @@ def run_bench(config: BenchConfig) -> dict:
         rclpy.shutdown(context=context)
         os.killpg(server.pid, signal.SIGINT)
         server.wait(10)
-    return {"predict_push": results,
-            "config": {**config.__dict__, "checkpoint": checkpoint, "cpu_count": os.cpu_count()},
-            "scene_seeds": {name: k + h for name, (k, h, _) in CASES.items()},
-            "provenance": run_record(data={}, seed=None,
-                                     checkpoints={config.backend: checkpoint} if learned else {})}
+    described: dict = {}
+    if settings is not None:
+        described = {**asdict(settings), "resolved_precision": getattr(model, "precision", None),
+                     "resolved_threads": torch_threads()}
+    return {"settings": described, "predict_push": results}
+
+
+def report_table(report: dict) -> str:
+    """A report of :func:`run_bench` as a Markdown table (one row per setting and case)."""
+    lines = ["| setting | case | service p50 / p99 [ms] | in-process p50 / p99 [ms] |",
+             "|---|---|---|---|"]
+    for run in report["runs"]:
+        s = run["settings"]
+        label = (f"{s['precision']} -> {s['resolved_precision']}, {s['num_threads']} -> "
+                 f"{s['resolved_threads']} threads, {s['device']}" if s else report["config"]
+                 ["backend"])
+        for case, r in run["predict_push"].items():
+            lines.append(f"| {label} | {case} | {r['service_p50_ms']:.1f} / "
+                         f"{r['service_p99_ms']:.1f} | {r['inprocess_p50_ms']:.1f} / "
+                         f"{r['inprocess_p99_ms']:.1f} |")
+    return "\n".join(lines)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 
@@ -12,24 +11,46 @@ def register_bench(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "bench", help="latency of the dynamics prediction service",
         description="Start dynamics_server, time PredictPush round trips over Fast DDS for "
-                    "K=300,H=1,N=4 and K=500,H=3,N=4, and the same requests in-process.")
+                    "K=300,H=1,N=4 and K=500,H=3,N=4, and the same requests in-process, for "
+                    "each inference setting (default: the node's defaults, then float32 on 1 "
+                    "thread).")
     p.add_argument("--backend", default="sqpdnet", help="dynamics backend (default sqpdnet)")
     p.add_argument("--checkpoint", default="", help="checkpoint ('' = shipped)")
-    p.add_argument("--precision", choices=["float32", "bfloat16"], default="float32")
-    p.add_argument("--threads", type=int, default=1, help="torch threads in both (default 1)")
+    p.add_argument("--setting", action="append", type=_setting, dest="settings",
+                   metavar="PRECISION:THREADS[:DEVICE]",
+                   help="an inference setting of a learned backend, e.g. bfloat16:2 or "
+                        "float32:1:cuda (threads 0 = every usable CPU); repeat for several "
+                        "(default: auto:0:cpu and float32:1:cpu)")
     p.add_argument("--calls", type=int, default=100, help="timed calls per case (default 100)")
     p.add_argument("--json", type=Path, help="write the figures here")
     p.set_defaults(func=_run_bench)
 
 
+def _setting(text: str):
+    """``PRECISION:THREADS[:DEVICE]`` -> a BenchSettings (argparse type)."""
+    from sqpd_core.dynamics.registry import DEVICES, PRECISIONS
+    from sqpd_ros.bench import BenchSettings
+
+    parts = text.split(":")
+    try:
+        precision, threads, device = (*parts, "cpu") if len(parts) == 2 else parts
+        if precision not in PRECISIONS or device not in DEVICES or int(threads) < 0:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected PRECISION:THREADS[:DEVICE] with PRECISION in {PRECISIONS}, "
+            f"THREADS >= 0 and DEVICE in {DEVICES}") from None
+    return BenchSettings(precision, int(threads), device)
+
+
 def _run_bench(args: argparse.Namespace) -> int:
     from sqpd_core.provenance import write_json_atomic
-    from sqpd_ros.bench import BenchConfig, run_bench
+    from sqpd_ros.bench import DEFAULT_SETTINGS, BenchConfig, report_table, run_bench
 
     report = run_bench(BenchConfig(backend=args.backend, checkpoint=args.checkpoint,
-                                   precision=args.precision, num_threads=args.threads,
+                                   settings=tuple(args.settings or DEFAULT_SETTINGS),
                                    calls=args.calls))
-    print(json.dumps(report, indent=2))
+    print(report_table(report))
     if args.json:
         write_json_atomic(args.json, report)
     return 0

@@ -22,7 +22,14 @@ from sqpd_core.dynamics import (
     parse_request,
     rollout,
 )
-from sqpd_core.dynamics.registry import PRECISIONS, is_learned
+from sqpd_core.dynamics.registry import (
+    DEFAULT_PRECISION,
+    DEVICES,
+    PRECISIONS,
+    cuda_available,
+    is_learned,
+    torch_threads,
+)
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays
 from sqpd_ros.runner import ParameterError, declare, run_node
@@ -42,10 +49,14 @@ class DynamicsServer(Node):
                            "'' = the one shipped in sqpd_core/assets",
                            constraints="'' or an existing checkpoint of the chosen backend; "
                            "'' for the other backends")
-        precision = param("precision", "float32", "inference precision of a learned backend "
-                          "(bfloat16 is faster on CPUs with AMX)", choices=PRECISIONS)
-        threads = param("num_threads", 1, "torch threads (1 keeps the node from stalling other "
-                        "processes on a small CPU)", bounds=(1, 256))
+        precision = param("precision", DEFAULT_PRECISION, "inference precision of a learned "
+                          "backend; auto = bfloat16 where the device runs it natively "
+                          "(AVX512-BF16/AMX CPUs, CUDA >= sm_80), else float32",
+                          choices=PRECISIONS)
+        threads = param("num_threads", 0, "torch threads of a learned backend; 0 = every CPU "
+                        "this process may use", bounds=(0, 256))
+        device = param("device", "cpu", "where a learned backend runs (cuda needs a CUDA build "
+                       "of torch and a GPU)", choices=DEVICES)
         self._table_z = param("table_z", CellGeometry.table_z,
                               "table top height in the base frame [m]; measure it on the real "
                               "cell", bounds=TABLE_Z_BOUNDS)
@@ -53,10 +64,11 @@ class DynamicsServer(Node):
                                   bounds=(1, 64))
         self._max_rows = param("max_action_rows", 20000, "largest K*H accepted per request",
                                bounds=(1, 1_000_000))
-        self._model = _create_model(self, backend, checkpoint,
-                                    {"precision": precision, "num_threads": threads})
+        self._model = _create_model(self, backend, checkpoint, {
+            "precision": precision, "num_threads": threads, "device": device})
         self._service = self.create_service(PredictPush, "/sqpd/predict_push", self._on_predict)
-        source = (f" from {checkpoint or 'the shipped checkpoint'}" if is_learned(backend)
+        source = (f" from {checkpoint or 'the shipped checkpoint'} ({self._model.precision} on "
+                  f"{self._model.device}, {torch_threads()} threads)" if is_learned(backend)
                   else "")
         self.get_logger().info(f"serving /sqpd/predict_push with backend '{backend}'{source}")
 
@@ -92,7 +104,7 @@ def _create_model(node: Node, backend: str, checkpoint: str, options: dict):
 
     Raises:
         ParameterError: ``checkpoint`` is set for a backend that takes none, is not a file, or
-            is not a checkpoint of ``backend``.
+            is not a checkpoint of ``backend``; or ``device`` is 'cuda' where torch has none.
     """
     if not is_learned(backend):
         if checkpoint:
@@ -102,6 +114,9 @@ def _create_model(node: Node, backend: str, checkpoint: str, options: dict):
     if checkpoint and not Path(checkpoint).is_file():
         raise ParameterError(node, "checkpoint", checkpoint,
                              "'' (the shipped one) or an existing file")
+    if options["device"] == "cuda" and not cuda_available():
+        raise ParameterError(node, "device", "cuda",
+                             "'cpu' (torch sees no CUDA device on this machine)")
     try:
         return create_backend(backend, checkpoint=checkpoint, **options)
     except Exception as err:  # torch.load raises many types on a file that is no checkpoint
