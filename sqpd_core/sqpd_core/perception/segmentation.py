@@ -10,17 +10,21 @@ one convex object (box, cylinder, seen from any side) has only convex or flat co
    seen at a grazing angle, come as rows a centimetre or more apart in height; the scaling keeps
    them connected).
 3. An edge p -> q is cut as concave if q lies above p's tangent plane, (q - p) . n_p, or p above
-   q's, (p - q) . n_q, by more than ``max(concave_tolerance, |q - p| sin(concave_angle))``.
+   q's, (p - q) . n_q, by more than ``max(concave_tolerance, |q - p| sin(concave_angle))``. Where
+   the normals differ by more than ``crease_angle`` the edge must be strictly convex (both below
+   ``-concave_tolerance``): a point right on a concave crease has a normal blended from both
+   faces and would otherwise pass as convex.
 4. Connected components of the remaining graph; components under ``min_cluster_points`` join the
    nearest large component within ``attach_radius`` (in the scaled space), else they are noise
    (label 0).
 
 Measured on the 200 clouds of ``tests/data/push_small`` (table removed by
-:func:`~sqpd_core.perception.table.fit_table`): mIoU 0.86, object count right in 75 % of the
-clouds, about 30 ms per cloud; most errors are two touching objects of about the same height left
-as one. A split of clusters by the vertical plane that minimises the parts' extruded convex hulls
-was tried first and did worse (mIoU 0.82): a tall cylinder seen only from its side is a curved
-shell whose hull halves are much smaller than the whole, so single objects were split.
+:func:`~sqpd_core.perception.table.fit_table`): mIoU 0.88, object count right in 79 % of the
+clouds, about 30 ms per cloud (0.86 / 75 % without the crease rule of step 3); most errors are two
+touching objects of about the same height left as one. A split of clusters by the vertical
+plane that minimises the parts' extruded convex hulls was tried first and did worse (mIoU 0.82
+on 100 of the clouds): a tall cylinder seen only from its side is a curved shell whose hull
+halves are much smaller than the whole, so single objects were split.
 
 :class:`Segmenter` is the interface a learned segmenter (e.g. DGCNN) implements as well.
 """
@@ -61,6 +65,7 @@ class SegmentationConfig:
     normal_neighbours: int = 20  # points in each normal's PCA
     concave_tolerance: float = 0.0007  # an edge is concave above this height over the plane [m]
     concave_angle: float = math.radians(5.0)  # ... or above this angle over the plane [rad]
+    crease_angle: float = math.radians(30.0)  # normals further apart need a strictly convex edge
     min_cluster_points: int = 15  # smaller components join a neighbour or are noise
     attach_radius: float = 0.015  # small components join a large one this close (scaled) [m]
 
@@ -74,6 +79,8 @@ class SegmentationConfig:
         if not 0 <= self.concave_angle < math.pi / 2:
             raise ValueError(f"concave_angle must lie in [0, pi/2) [rad], got "
                              f"{self.concave_angle}")
+        if not 0 < self.crease_angle < math.pi:
+            raise ValueError(f"crease_angle must lie in (0, pi) [rad], got {self.crease_angle}")
         if self.normal_neighbours < 3:
             raise ValueError(f"normal_neighbours must be >= 3, got {self.normal_neighbours}")
         if self.min_cluster_points < 1:
@@ -131,8 +138,11 @@ def segment_cloud(points: np.ndarray, viewpoint: np.ndarray, config: Segmentatio
     step = points[second] - points[first]
     tolerance = np.maximum(config.concave_tolerance,
                            np.linalg.norm(step, axis=1) * math.sin(config.concave_angle))
-    convex = ((np.einsum("ij,ij->i", step, normals[first]) <= tolerance)
-              & (np.einsum("ij,ij->i", -step, normals[second]) <= tolerance))
+    rise = np.maximum(np.einsum("ij,ij->i", step, normals[first]),
+                      np.einsum("ij,ij->i", -step, normals[second]))
+    aligned = np.einsum("ij,ij->i", normals[first], normals[second]) \
+        >= math.cos(config.crease_angle)
+    convex = (rise <= tolerance) & (aligned | (rise <= -config.concave_tolerance))
     graph = coo_matrix((np.ones(int(convex.sum())), (first[convex], second[convex])),
                        shape=(len(points), len(points)))
     _, component = connected_components(graph, directed=False)

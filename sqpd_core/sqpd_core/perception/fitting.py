@@ -1,0 +1,241 @@
+"""Superquadric recognition by optimisation, without training: one segment -> one superquadric.
+
+Every object rests upright on the table plane: its body z axis is vertical and its bottom lies at
+the table height, so the centre height is ``table_z + a3`` and the pose has one free angle, the
+yaw. A box lying on any face is such an upright box (with its sizes permuted); a cylinder is
+assumed to stand on one of its caps (a cylinder lying on its side is not modelled).
+
+1. Initialisation from the segment: the oriented minimum-area rectangle of the xy footprint
+   (rotating calipers over its convex hull) gives the centre, the yaw and a1, a2; a high quantile
+   of the heights gives the top, hence a3.
+2. ``scipy.optimize.least_squares`` of the signed radial distance (SQPD-Net eq. 8) of the segment
+   points over (x, y, yaw, a1, a2, a3, e1, e2), e1 and e2 bounded to [0.2, 1.7], once from a box
+   (e1 = e2 = 0.2) and once from a cylinder (e2 = 1, a1 = a2); the lower cost wins. Only the
+   visible top and sides carry points; the table constraint and the footprint initialisation keep
+   the unobserved side and bottom in place.
+3. Class: cylinder if the fitted e2 reaches ``cylinder_e2``, else box. With ``snap`` the
+   exponents are set to the class's (appendix C.2: box 0.2 / 0.2, cylinder 0.2 / 1.0; a cylinder
+   also gets a1 = a2) and pose and sizes are refitted with them fixed.
+
+Measured on ``tests/data/push_small`` (see ``tests/unit/test_perception_geometric.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial import ConvexHull, QhullError
+
+from sqpd_core.data.objects import BOX_EXPONENTS, CYLINDER_EXPONENTS, ShapeClass
+from sqpd_core.superquadrics.functions import (
+    EXPONENT_MAX,
+    EXPONENT_MIN,
+    signed_radial_distance,
+)
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """Superquadric fitting of one segment, base frame (z up)."""
+
+    max_points: int = 300  # the optimisation uses at most this many points of a segment
+    top_quantile: float = 0.98  # the segment's top is this quantile of its heights [-]
+    min_size: float = 0.003  # smallest half-extent [m]
+    max_size: float = 0.3  # largest half-extent [m]
+    cylinder_e2: float = 0.6  # a fitted e2 at or above this makes a cylinder [-]
+    snap: bool = True  # set the class exponents and refit (appendix C.2)
+    max_evaluations: int = 100  # least-squares function evaluations per start
+
+    def __post_init__(self) -> None:
+        if self.max_points < 4:
+            raise ValueError(f"max_points must be >= 4, got {self.max_points}")
+        if not 0.5 <= self.top_quantile <= 1:
+            raise ValueError(f"top_quantile must lie in [0.5, 1], got {self.top_quantile}")
+        if not 0 < self.min_size < self.max_size or not math.isfinite(self.max_size):
+            raise ValueError(f"need 0 < min_size < max_size [m], got {self.min_size}, "
+                             f"{self.max_size}")
+        if not EXPONENT_MIN < self.cylinder_e2 < EXPONENT_MAX:
+            raise ValueError(f"cylinder_e2 must lie in ({EXPONENT_MIN}, {EXPONENT_MAX}), got "
+                             f"{self.cylinder_e2}")
+        if self.max_evaluations < 1:
+            raise ValueError(f"max_evaluations must be >= 1, got {self.max_evaluations}")
+
+
+@dataclass(frozen=True, eq=False)
+class FittedSuperquadric:
+    """One recognised object.
+
+    Attributes:
+        pose: (4, 4) float64, superquadric body frame in the base frame (body z vertical).
+        sizes: (3,) float64, half-extents a1 a2 a3 [m] along the body axes.
+        e1, e2: shape exponents in [0.2, 1.7] (the class's when snapped).
+        shape_class: box or cylinder.
+        fit_error: mean |radial distance| of the segment's points to the surface [m].
+    """
+
+    pose: np.ndarray
+    sizes: np.ndarray
+    e1: float
+    e2: float
+    shape_class: ShapeClass
+    fit_error: float
+
+
+def footprint_rectangle(xy: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """Oriented minimum-area rectangle around planar points (rotating calipers on the hull).
+
+    Args:
+        xy: (K, 2) float64, base-frame x y [m], K >= 1.
+
+    Returns:
+        centre (2,) float64 [m], yaw [rad] of its first side in [0, pi/2), half-extents (2,)
+        float64 [m] along that side and the next (a zero extent for collinear points).
+    """
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except (QhullError, ValueError):  # fewer than 3 points, or all collinear
+        hull = xy
+    edges = np.diff(np.concatenate([hull, hull[:1]]), axis=0)
+    angles = np.mod(np.arctan2(edges[:, 1], edges[:, 0]), math.pi / 2)
+    angles = np.unique(np.concatenate([angles, [0.0]]))
+    cos, sin = np.cos(angles), np.sin(angles)
+    u = hull @ np.stack([cos, sin])  # (H, A): coordinates along the first side
+    v = hull @ np.stack([-sin, cos])
+    area = np.ptp(u, axis=0) * np.ptp(v, axis=0)
+    best = int(np.argmin(area))
+    mid_u = (u[:, best].max() + u[:, best].min()) / 2
+    mid_v = (v[:, best].max() + v[:, best].min()) / 2
+    centre = mid_u * np.array([cos[best], sin[best]]) + mid_v * np.array([-sin[best], cos[best]])
+    half = np.array([np.ptp(u[:, best]), np.ptp(v[:, best])]) / 2
+    return centre, float(angles[best]), half
+
+
+def _pose(x: float, y: float, yaw: float, z: float) -> np.ndarray:
+    """(4, 4) float64 pose: rotation by ``yaw`` about +z, translation (x, y, z) [m]."""
+    pose = np.eye(4)
+    c, s = math.cos(yaw), math.sin(yaw)
+    pose[:2, :2] = [[c, -s], [s, c]]
+    pose[:3, 3] = (x, y, z)
+    return pose
+
+
+def _residual_function(points: np.ndarray, table_z: float, shape_class: ShapeClass | None
+                       ) -> Callable[[np.ndarray], np.ndarray]:
+    """Signed radial distances (K,) [m] of ``points`` (K, 3) as a function of the parameters.
+
+    Free fit (``shape_class`` None): (x, y, yaw, a1, a2, a3, e1, e2). Snapped box:
+    (x, y, yaw, a1, a2, a3). Snapped cylinder: (x, y, yaw, r, a3).
+    """
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        if shape_class is None:
+            size, (e1, e2) = p[3:6], p[6:8]
+        elif shape_class is ShapeClass.BOX:
+            size, (e1, e2) = p[3:6], BOX_EXPONENTS
+        else:
+            size, (e1, e2) = np.array([p[3], p[3], p[4]]), CYLINDER_EXPONENTS
+        c, s = math.cos(p[2]), math.sin(p[2])
+        dx, dy = points[:, 0] - p[0], points[:, 1] - p[1]
+        body = np.column_stack([c * dx + s * dy, -s * dx + c * dy,
+                                points[:, 2] - (table_z + size[2])])
+        return np.asarray(signed_radial_distance(body, size, e1, e2), dtype=np.float64)
+
+    return residuals
+
+
+def _solve(points: np.ndarray, table_z: float, shape_class: ShapeClass | None,
+           start: np.ndarray, config: FitConfig) -> tuple[np.ndarray, float]:
+    """Bounded least squares from ``start``; returns the parameters and the cost (sum r^2 / 2)."""
+    n_sizes = 2 if shape_class is ShapeClass.CYLINDER else 3
+    low = [-np.inf, -np.inf, -np.inf] + [config.min_size] * n_sizes
+    high = [np.inf, np.inf, np.inf] + [config.max_size] * n_sizes
+    if shape_class is None:
+        low += [EXPONENT_MIN] * 2
+        high += [EXPONENT_MAX] * 2
+    start = np.clip(start, np.array(low) + 1e-9, np.array(high) - 1e-9)
+    result = least_squares(_residual_function(points, table_z, shape_class), start,
+                           bounds=(low, high), x_scale="jac", max_nfev=config.max_evaluations)
+    return np.asarray(result.x, dtype=np.float64), float(result.cost)
+
+
+def fit_superquadric(points: np.ndarray, table_z: float, config: FitConfig,
+                     rng: np.random.Generator) -> FittedSuperquadric:
+    """Fit one upright superquadric resting on the table to a segment (module docstring).
+
+    Args:
+        points: (K, 3) float, base frame [m], one object's points, K >= 4, finite.
+        table_z: table height [m] under the object.
+        config: fitting settings.
+        rng: draws the subsample of segments with more than ``config.max_points`` points.
+
+    Returns:
+        The :class:`FittedSuperquadric`; its ``fit_error`` is over all K points.
+
+    Raises:
+        ValueError: if ``points`` is not finite (K, 3) with K >= 4.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) < 4 \
+            or not np.isfinite(points).all():
+        raise ValueError(f"points: expected finite (K, 3) with K >= 4, got {points.shape}")
+    sample = points
+    if len(points) > config.max_points:
+        sample = points[np.sort(rng.choice(len(points), config.max_points, replace=False))]
+    centre, yaw, half = footprint_rectangle(sample[:, :2])
+    half = np.maximum(half, config.min_size)
+    top = float(np.quantile(sample[:, 2], config.top_quantile))
+    a3 = max((top - table_z) / 2, config.min_size)
+    radius = float(half.mean())
+    starts = (np.array([*centre, yaw, *half, a3, *BOX_EXPONENTS]),
+              np.array([*centre, yaw, radius, radius, a3, *CYLINDER_EXPONENTS]))
+    fits = [_solve(sample, table_z, None, start, config) for start in starts]
+    free = min(fits, key=lambda fit: fit[1])[0]
+    shape_class = ShapeClass.CYLINDER if free[7] >= config.cylinder_e2 else ShapeClass.BOX
+    if config.snap:
+        if shape_class is ShapeClass.BOX:
+            snapped, _ = _solve(sample, table_z, shape_class, free[:6], config)
+            sizes = snapped[3:6]
+        else:
+            start = np.array([*free[:3], free[3:5].mean(), free[5]])
+            snapped, _ = _solve(sample, table_z, shape_class, start, config)
+            sizes = np.array([snapped[3], snapped[3], snapped[4]])
+        x, y, angle = snapped[:3]
+        e1, e2 = BOX_EXPONENTS if shape_class is ShapeClass.BOX else CYLINDER_EXPONENTS
+    else:
+        (x, y, angle), sizes, (e1, e2) = free[:3], free[3:6], free[6:8]
+    pose = _pose(x, y, math.remainder(angle, 2 * math.pi), table_z + sizes[2])
+    error = float(np.mean(np.abs(signed_radial_distance(points, sizes, e1, e2, pose))))
+    return FittedSuperquadric(pose=pose, sizes=np.asarray(sizes, dtype=np.float64),
+                              e1=float(e1), e2=float(e2), shape_class=shape_class,
+                              fit_error=error)
+
+
+def fit_objects(points: np.ndarray, labels: np.ndarray, table_z: float, config: FitConfig,
+                rng: np.random.Generator) -> list[FittedSuperquadric]:
+    """Fit one superquadric per labelled segment.
+
+    Args:
+        points: (M, 3) float, base frame [m].
+        labels: (M,) int, 0 = no object, 1..K = segments (e.g. from
+            :func:`~sqpd_core.perception.segmentation.segment_cloud`); segments with fewer than
+            4 points are skipped.
+        table_z: table height [m].
+        config: fitting settings.
+        rng: as for :func:`fit_superquadric`.
+
+    Returns:
+        The fits in increasing label order (empty for no segment).
+    """
+    labels = np.asarray(labels)
+    if labels.shape != (len(points),):
+        raise ValueError(f"labels: expected ({len(points)},), got {labels.shape}")
+    fits = []
+    for label in np.unique(labels[labels > 0]):
+        segment = np.asarray(points)[labels == label]
+        if len(segment) >= 4:
+            fits.append(fit_superquadric(segment, table_z, config, rng))
+    return fits
