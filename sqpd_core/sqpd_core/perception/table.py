@@ -106,7 +106,7 @@ def _ransac_plane(points: np.ndarray, config: TableConfig, rng: np.random.Genera
         if len(inliers) < 3:
             break
         centre = points[inliers].mean(axis=0)
-        normal = np.linalg.svd(points[inliers] - centre)[2][2]
+        normal = np.linalg.svd(points[inliers] - centre, full_matrices=False)[2][2]
         plane = np.append(normal, -normal @ centre)
     if plane[2] < 0:
         plane = -plane
