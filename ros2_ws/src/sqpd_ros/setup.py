@@ -20,6 +20,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "cloud_preprocessor = sqpd_ros.cloud_preprocessor:main",
             "dynamics_server = sqpd_ros.dynamics_server:main",
             "sim_bridge = sqpd_ros.sim_bridge_node:main",
         ],

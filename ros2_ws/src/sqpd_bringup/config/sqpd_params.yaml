@@ -26,3 +26,22 @@ sim_bridge:
     # Pose of depth_camera_link (optical frame) in the hand frame: x y z [m], qx qy qz qw
     # (unit quaternion). The simulated wrist mount; on the real cell the hand-eye calibration.
     hand_to_camera: [0.07, 0.0, 0.03, 0.0, 0.0, 0.0, 1.0]
+
+cloud_preprocessor:
+  ros__parameters:
+    arm_id: panda            # panda | fr3: joints <arm_id>_joint1..7, output frame <arm_id>_link0
+    camera_mount: wrist      # wrist: FK(hand) * hand_to_camera at the nearest joint state | static
+    # Pose of the camera frame in the hand frame (wrist mount): x y z [m], qx qy qz qw; the same
+    # convention and value as sim_bridge's hand_to_camera (on the real cell, the hand-eye calibration).
+    hand_to_camera: [0.07, 0.0, 0.03, 0.0, 0.0, 0.0, 1.0]
+    # Pose of the camera frame in the base frame (static mount only): x y z [m], qx qy qz qw.
+    base_to_camera: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    camera_frame: depth_camera_link  # frame_id every /points2 cloud must carry
+    table_z: 0.243           # table top height, base frame [m], -1.0..1.5: the table fit's prior
+    num_points: 2048         # points per /sqpd/scene_cloud, 1..65536 (0 when no objects)
+    seed: 0                  # seed of the RANSAC and resampling draws, 0..2147483647
+    max_points: 2000000      # largest /points2 accepted (height x width), 1..100000000
+    joint_state_buffer: 120  # joint states kept to match clouds to (2 s at 60 Hz), 1..100000
+    max_joint_state_age: 0.05  # largest |cloud - joint state| stamp difference [s], 0..10
+    joint_state_wait: 0.2    # longest a cloud waits for a joint state at or after it [s], 0..10
+    refusal_log_period: 5.0  # one log line per kind of refusal per this period [s], 0..3600
