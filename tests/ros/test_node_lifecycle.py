@@ -42,6 +42,10 @@ BAD_PARAMETERS = [
     ("dynamics_server", ["num_threads:=-1"], "num_threads", "-1"),
     ("dynamics_server", ["checkpoint:=/nonexistent/sqpdnet.pt"], "checkpoint",
      "'/nonexistent/sqpdnet.pt'"),
+    ("cloud_preprocessor", ["arm_id:=ur5"], "arm_id", "'ur5'"),
+    ("cloud_preprocessor", ["camera_mount:=static", "base_to_camera:=[0.0, 0.0, 0.0, 1.0]"],
+     "base_to_camera", "[0.0, 0.0, 0.0, 1.0]"),
+    ("cloud_preprocessor", ["num_points:=0"], "num_points", "0"),
 ]
 
 
@@ -78,6 +82,9 @@ def _wait_ready(ros, proc, executable: str) -> None:
     if executable == "sim_bridge":
         gripper = ActionClient(ros.node, MoveGripper, "/sim/gripper/move")
         ready = gripper.server_is_ready
+    elif executable == "cloud_preprocessor":
+        ready = ros.node.create_subscription(PointCloud2, "/sqpd/scene_cloud", lambda _: None,
+                                             qos_profile_sensor_data).get_publisher_count
     else:
         ready = ros.node.create_client(PredictPush, "/sqpd/predict_push").service_is_ready
     assert ros.spin_until(ready, 60.0), proc.log()
@@ -97,12 +104,13 @@ def test_bad_parameter_is_refused_at_start(launch, executable: str, overrides: l
     assert not any(sign in log for sign in UNCLEAN), log
 
 
-@pytest.mark.parametrize("executable", ["sim_bridge", "dynamics_server"])
+@pytest.mark.parametrize("executable", ["sim_bridge", "dynamics_server", "cloud_preprocessor"])
 def test_params_file_sets_exactly_the_declared_parameters(launch, ros, executable: str,
                                                           tmp_path: Path) -> None:
     # The file as shipped, with one value changed, so that applying it shows.
     content = yaml.safe_load(PARAMS_FILE.read_text())
-    changed = {"sim_bridge": ("seed", 5), "dynamics_server": ("backend", "static")}[executable]
+    changed = {"sim_bridge": ("seed", 5), "dynamics_server": ("backend", "static"),
+               "cloud_preprocessor": ("seed", 3)}[executable]
     content[executable]["ros__parameters"][changed[0]] = changed[1]
     params_file = tmp_path / "params.yaml"
     params_file.write_text(yaml.safe_dump(content))
