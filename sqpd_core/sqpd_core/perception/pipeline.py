@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sqpd_core.cell import CellGeometry
+from sqpd_core.geometry import transform_points
 from sqpd_core.perception.preprocess import resample
 from sqpd_core.perception.table import TableConfig, TableFit, fit_table
 
@@ -84,8 +85,7 @@ def camera_to_base(cloud: np.ndarray, base_to_camera: np.ndarray) -> np.ndarray:
         raise ValueError(f"base_to_camera: expected a finite (4, 4) pose, got "
                          f"{base_to_camera.shape}")
     flat = cloud.reshape(-1, 3)
-    finite = flat[np.isfinite(flat).all(axis=1)].astype(np.float64)
-    return np.asarray(finite @ base_to_camera[:3, :3].T + base_to_camera[:3, 3], dtype=np.float64)
+    return transform_points(base_to_camera, flat[np.isfinite(flat).all(axis=1)].astype(np.float64))
 
 
 def crop_mask(points: np.ndarray, config: PipelineConfig) -> np.ndarray:

@@ -1,0 +1,201 @@
+"""cloud_preprocessor over real Fast DDS: the simulated cell's /points2 + /joint_states in, the
+object points of the scene out; and every kind of bad input refused with a logged reason while
+the node stays up and the next good cloud is processed.
+
+Every wait is on an event (a message, a log line, a subscription matching) with a timeout.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState, PointCloud2, PointField
+from std_msgs.msg import Header
+
+from sim_bridge.cell.config import DEFAULT_CAPTURE_JOINTS, DEFAULT_HAND_TO_CAMERA
+from sqpd_core import pointcloud2 as pc2
+from sqpd_core.cell import CellGeometry
+from sqpd_core.geometry import invert_pose, pose_from_pos_quat, transform_points
+from sqpd_core.kinematics import arm_model
+from sqpd_interfaces.srv import ResetScene
+from sqpd_ros.conversions import cloud_buffer, cloud_msg
+
+pytestmark = pytest.mark.ros
+
+GEOMETRY = CellGeometry()
+ARM = arm_model("panda")
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+CAMERA_FRAME = "depth_camera_link"
+
+
+def _scene_clouds(ros) -> list[PointCloud2]:
+    clouds: list[PointCloud2] = []
+    ros.node.create_subscription(PointCloud2, "/sqpd/scene_cloud", clouds.append, RELIABLE)
+    return clouds
+
+
+def _xyz(msg: PointCloud2) -> np.ndarray:
+    return pc2.buffer_to_xyz(cloud_buffer(msg), skip_nans=False).reshape(-1, 3)
+
+
+def _inside_workspace(points: np.ndarray) -> np.ndarray:
+    (x0, x1), (y0, y1), (z0, z1) = GEOMETRY.workspace_bounds
+    return ((points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0)
+            & (points[:, 1] <= y1) & (points[:, 2] >= z0) & (points[:, 2] <= z1))
+
+
+def test_scene_cloud_of_the_simulated_cell(launch, ros) -> None:
+    """2048 points, base frame, all in the workspace above the table, >= 95 % inside the boxes
+    (grown by 5 mm) of the objects the simulator reports; the stamp is a /points2 stamp."""
+    bridge = launch("sim_bridge")
+    node = launch("cloud_preprocessor")
+    scene = _scene_clouds(ros)
+    stamps: set[tuple[int, int]] = set()
+    ros.node.create_subscription(
+        PointCloud2, "/points2", lambda m: stamps.add((m.header.stamp.sec, m.header.stamp.nanosec)),
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    reset = ros.node.create_client(ResetScene, "/sim/reset_scene")
+    assert ros.spin_until(reset.service_is_ready, 60.0), bridge.log()
+    response = ros.call(reset, ResetScene.Request(object_set="known", num_objects=3, seed=4),
+                        timeout=60.0)
+    assert response.success, response.message
+    seen = len(scene)
+    # The second cloud after the reset was rendered after it (one may have been in flight).
+    assert ros.spin_until(lambda: len(scene) >= seen + 2, 60.0), node.log() + bridge.log()
+    msg = scene[-1]
+    assert msg.header.frame_id == "panda_link0"
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) in stamps
+    assert [(f.name, f.offset, f.datatype) for f in msg.fields] == [
+        ("x", 0, pc2.FLOAT32), ("y", 4, pc2.FLOAT32), ("z", 8, pc2.FLOAT32)]
+    points = _xyz(msg)
+    assert points.shape == (2048, 3) and np.isfinite(points).all()
+    assert _inside_workspace(points).all()
+    on_object = np.zeros(len(points), dtype=bool)
+    for obj in response.objects:
+        p, q = obj.pose.position, obj.pose.orientation
+        local = transform_points(invert_pose(pose_from_pos_quat([p.x, p.y, p.z],
+                                                                [q.x, q.y, q.z, q.w])), points)
+        on_object |= (np.abs(local) <= np.asarray(obj.size) + 0.005).all(axis=1)
+    assert on_object.mean() >= 0.95, on_object.mean()
+    print(f"on the objects: {on_object.mean():.4f}")
+    assert node.alive(), node.log()
+
+
+def _joint_state(stamp: Header, names: list[str]) -> JointState:
+    q = dict(zip(ARM.joint_names, DEFAULT_CAPTURE_JOINTS, strict=True))
+    return JointState(header=stamp, name=names, position=[q.get(n, 0.0) for n in names])
+
+
+def _good_cloud(header: Header) -> PointCloud2:
+    """A table with one 8 x 8 x 5 cm box at the workspace centre, seen from the camera at the
+    sim's capture joints (organized 60 x 80, NaN border), in the camera frame."""
+    rng = np.random.default_rng(0)
+    cx, cy = GEOMETRY.workspace_center
+    x, y = np.meshgrid(np.linspace(cx - 0.25, cx + 0.25, 80), np.linspace(cy - 0.25, cy + 0.25, 60))
+    z = np.full_like(x, GEOMETRY.table_z)
+    z[(np.abs(x - cx) <= 0.04) & (np.abs(y - cy) <= 0.04)] += 0.05
+    base = np.stack([x, y, z], axis=-1) + rng.normal(0.0, 0.0005, size=(60, 80, 3))
+    camera = ARM.hand_pose(DEFAULT_CAPTURE_JOINTS) @ np.asarray(DEFAULT_HAND_TO_CAMERA)
+    points = transform_points(invert_pose(camera), base).astype(np.float32)
+    points[0] = np.nan
+    return cloud_msg(pc2.xyz_to_buffer(points), header)
+
+
+def _malformed(good: PointCloud2) -> list[tuple[str, PointCloud2, str]]:
+    """(name, cloud, a piece of its logged reason) for every kind of bad cloud."""
+    header = good.header
+    h, w = good.height, good.width
+
+    def cloud(fields, point_step, data, height=h, width=w, frame=CAMERA_FRAME) -> PointCloud2:
+        msg = PointCloud2(header=Header(stamp=header.stamp, frame_id=frame), height=height,
+                          width=width, point_step=point_step, row_step=width * point_step,
+                          is_dense=False, is_bigendian=False)
+        msg.fields = [PointField(name=n, offset=o, datatype=t, count=1) for n, o, t in fields]
+        msg.data = bytes(data)
+        return msg
+
+    xyz = [("x", 0, pc2.FLOAT32), ("y", 4, pc2.FLOAT32), ("z", 8, pc2.FLOAT32)]
+    data = bytes(good.data)
+    as64 = _xyz(good).astype(np.float64).tobytes()
+    nan = np.full((h * w, 4), np.nan, dtype=np.float32).tobytes()
+    return [
+        ("no-z", cloud(xyz[:2], 16, data), "cloud lacks field 'z'"),
+        ("point-step", cloud(xyz, 8, data[: h * w * 8]), "beyond point_step 8"),
+        ("offsets", cloud([*xyz[:2], ("z", 14, pc2.FLOAT32)], 16, data),
+         "field 'z' ends at byte 18"),
+        ("short-data", cloud(xyz, 16, data[:-16]), f"len(data) = {len(data) - 16}"),
+        ("float64", cloud([("x", 0, pc2.FLOAT64), ("y", 8, pc2.FLOAT64), ("z", 16, pc2.FLOAT64)],
+                          24, as64), "has datatype 8"),
+        ("empty", cloud(xyz, 16, b"", height=0, width=0), "empty cloud"),
+        ("all-nan", cloud(xyz, 16, nan), "has no finite point"),
+        ("huge", cloud(xyz, 16, data, height=1, width=10**7), "10000000 points, more than"),
+        ("frame", cloud(xyz, 16, data, frame="camera_base"), "cloud in frame 'camera_base'"),
+    ]
+
+
+def _publish_until(ros, publisher, msg, condition, timeout: float = 30.0) -> bool:
+    """Publish ``msg`` once a second until ``condition()`` holds (True) or ``timeout`` passes.
+
+    The node reads /points2 best effort: a cloud published before the node's reader has matched
+    this writer is lost, so the first one may need a second send.
+    """
+    for _ in range(round(timeout)):
+        publisher.publish(msg)
+        if ros.spin_until(condition, 1.0):
+            return True
+    return False
+
+
+def _send_until_logged(ros, publisher, msg, proc, text: str) -> None:
+    assert _publish_until(ros, publisher, msg, lambda: text in proc.log()), (
+        f"no {text!r} in:\n{proc.log()}")
+
+
+def test_bad_input_is_refused_with_a_reason_and_the_next_good_cloud_is_processed(
+        launch, ros) -> None:
+    node = launch("cloud_preprocessor", "--ros-args", "-p", "refusal_log_period:=0.0")
+    scene = _scene_clouds(ros)
+    clouds = ros.node.create_publisher(PointCloud2, "/points2", RELIABLE)
+    states = ros.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    assert ros.spin_until(lambda: clouds.get_subscription_count() > 0
+                          and states.get_subscription_count() > 0, 60.0), node.log()
+    header = Header(stamp=ros.node.get_clock().now().to_msg(), frame_id=CAMERA_FRAME)
+    good = _good_cloud(header)
+
+    # before any joint state
+    _send_until_logged(ros, clouds, good, node, "no usable /joint_states message received")
+    _send_until_logged(ros, states, _joint_state(header, list(ARM.joint_names[:6])), node,
+                       "lacks joints ['panda_joint7']")
+    states.publish(_joint_state(header, [*ARM.joint_names, "panda_finger_joint1"]))
+
+    for name, msg, reason in _malformed(good):
+        _send_until_logged(ros, clouds, msg, node, reason)
+        assert node.alive(), f"{name}:\n{node.log()}"
+    assert scene == [], "a scene cloud was published for a bad input"
+
+    assert _publish_until(ros, clouds, good, lambda: scene), node.log()
+    points = _xyz(scene[-1])
+    assert points.shape == (2048, 3) and _inside_workspace(points).all()
+    box = (np.abs(points[:, :2] - GEOMETRY.workspace_center) <= 0.045).all(axis=1)
+    assert box.mean() > 0.95, box.mean()
+    assert np.abs(points[box, 2] - GEOMETRY.table_z - 0.05).max() < 0.004
+    assert "Traceback" not in node.log()
+
+
+def test_refusals_are_logged_once_per_period(launch, ros) -> None:
+    """Five joint states lacking a joint give one log line at the default 5 s period. The
+    subscription is reliable and ordered: once the cloud posed by the good joint state published
+    after them comes out, all five were handled."""
+    node = launch("cloud_preprocessor")
+    scene = _scene_clouds(ros)
+    clouds = ros.node.create_publisher(PointCloud2, "/points2", RELIABLE)
+    states = ros.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    assert ros.spin_until(lambda: clouds.get_subscription_count() > 0
+                          and states.get_subscription_count() > 0, 60.0), node.log()
+    header = Header(stamp=ros.node.get_clock().now().to_msg(), frame_id=CAMERA_FRAME)
+    for _ in range(5):
+        states.publish(_joint_state(header, list(ARM.joint_names[1:])))
+    states.publish(_joint_state(header, list(ARM.joint_names)))
+    assert _publish_until(ros, clouds, _good_cloud(header), lambda: scene), node.log()
+    assert node.log().count("ignored /joint_states message") == 1, node.log()
