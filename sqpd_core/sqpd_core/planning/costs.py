@@ -1,0 +1,258 @@
+"""Task costs on predicted object poses and task-success predicates on observed ones.
+
+Tasks (appendix D.3, E.4):
+
+- moving: every object to an xy goal. With labelled goals object i goes to goal i; unlabelled,
+  objects are assigned to goals by the Hungarian method (scipy ``linear_sum_assignment``) on the
+  squared xy distances. Cost: the mean squared xy distance of the assigned pairs [m^2] (x and y).
+  Success: their mean distance below ``goal_tolerance`` (5 cm, the paper's criterion).
+- singulation: every pair of objects at least ``tau`` = 0.20 m apart (xy of the centres). Cost:
+  the sum over pairs of max(tau - d_ij, 0) [m], zero exactly at success and decreasing with the
+  separation of every too-close pair (the reference's min over pairs is flat in all but one).
+- grasping in clutter / grasping a large object: eq. 14 via :class:`GraspPlanner` (0 when the
+  target has a collision-free, kinematically feasible grasp, else 1), evaluated after every
+  step of a sequence; a sequence's cost is min over steps t (1-based) of q(s_t) +
+  ``grasp_step_penalty`` * t, so an earlier success is preferred. Success: a valid grasp exists.
+- interactive moving (eq. 16): ||t_target - t_d||^2 with t_d = (goal x, goal y, t_0,z). The
+  dynamics are planar, so the predicted target height stays t_0,z and the cost is the squared
+  xy distance [m^2]. The target is never pushed (the MPC leaves it out of the candidates).
+  Success: the distance below ``goal_tolerance``.
+
+Workspace constraint: a sequence whose predicted object centres leave the cell's workspace
+footprint (CellGeometry.workspace_bounds, x and y) or sink below the table top at any step gets
+an infinite cost. The same check on the observed state is :func:`objects_on_table`; a scene that
+fails it is a failed trial, whatever the task.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from sqpd_core.cell import CellGeometry
+from sqpd_core.planning.grasp import GraspPlanner
+from sqpd_core.planning.gripper import Scene
+
+
+class TaskKind(StrEnum):
+    """The pushing tasks of appendix D.3 and E.4."""
+
+    MOVING = "moving"
+    SINGULATION = "singulation"
+    GRASP_CLUTTER = "grasp_clutter"
+    GRASP_LARGE = "grasp_large"
+    INTERACTIVE_MOVING = "interactive_moving"
+
+
+GRASP_TASKS = (TaskKind.GRASP_CLUTTER, TaskKind.GRASP_LARGE)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One task instance."""
+
+    kind: TaskKind
+    goals: tuple[tuple[float, float], ...] = ()  # xy goals, base frame [m]
+    labelled: bool = False  # moving: goal i belongs to object i (else Hungarian assignment)
+    target: int = 0  # grasping / interactive moving: the target object's index
+    tau: float = 0.20  # singulation: smallest allowed centre distance [m]
+    goal_tolerance: float = 0.05  # moving / interactive moving: success distance [m]
+    grasp_step_penalty: float = 0.01  # grasping: cost per push until a grasp is valid [-]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, TaskKind):
+            raise ValueError(f"kind must be a TaskKind, got {self.kind!r}")
+        if not all(len(g) == 2 and all(map(math.isfinite, g)) for g in self.goals):
+            raise ValueError(f"goals must be finite (x, y) pairs [m], got {self.goals}")
+        if self.kind is TaskKind.MOVING and not self.goals:
+            raise ValueError("a moving task needs at least one goal")
+        if self.kind is TaskKind.INTERACTIVE_MOVING and len(self.goals) != 1:
+            raise ValueError(f"interactive moving needs exactly one goal, got {self.goals}")
+        if self.target < 0:
+            raise ValueError(f"target must be an object index >= 0, got {self.target}")
+        for name in ("tau", "goal_tolerance"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"{name} must be finite and > 0 [m], got {getattr(self, name)}")
+        if not (math.isfinite(self.grasp_step_penalty) and 0 <= self.grasp_step_penalty < 1):
+            raise ValueError(f"grasp_step_penalty must be in [0, 1), got "
+                             f"{self.grasp_step_penalty}")
+
+    @property
+    def default_horizon(self) -> int:
+        """Pushes per sequence of appendix D.3 / E.4: 3 for grasping, else 1."""
+        return 3 if self.kind in GRASP_TASKS else 1
+
+    @property
+    def goal_array(self) -> np.ndarray:
+        """(G, 2) float64 goals [m], base frame."""
+        return np.array(self.goals, dtype=np.float64).reshape(-1, 2)
+
+
+def goal_assignment(xy: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hungarian assignment of objects to goals minimising the summed squared xy distance.
+
+    Args:
+        xy: (N, 2) float64 object centres [m]. goals: (G, 2) float64 goals [m].
+
+    Returns:
+        ``(objects, goal_indices)``: (min(N, G),) int64 each, the assigned pairs.
+    """
+    cost = np.sum((xy[:, None, :] - goals[None, :, :]) ** 2, axis=-1)
+    rows, cols = linear_sum_assignment(cost)
+    return rows.astype(np.int64), cols.astype(np.int64)
+
+
+def _assigned_squares(xy: np.ndarray, task: Task) -> np.ndarray:
+    """(M, P) float64 squared xy distances [m^2] of the P object-goal pairs of each of M scenes
+    with centres ``xy`` (M, N, 2)."""
+    goals = task.goal_array
+    if task.labelled:
+        if len(goals) != xy.shape[1]:
+            raise ValueError(f"labelled goals: {len(goals)} goals for {xy.shape[1]} objects")
+        return np.sum((xy - goals[None]) ** 2, axis=-1)
+    out = np.empty((len(xy), min(xy.shape[1], len(goals))))
+    for m, scene in enumerate(xy):
+        rows, cols = goal_assignment(scene, goals)
+        out[m] = np.sum((scene[rows] - goals[cols]) ** 2, axis=-1)
+    return out
+
+
+def moving_cost(poses: np.ndarray, task: Task) -> np.ndarray:
+    """Mean squared xy distance to the (assigned) goals of the terminal poses.
+
+    Args:
+        poses: (K, H, N, 4, 4) float64 predicted poses, base frame.
+
+    Returns:
+        (K,) float64 [m^2].
+    """
+    return _assigned_squares(poses[:, -1, :, :2, 3], task).mean(axis=1)
+
+
+def pair_distances(xy: np.ndarray) -> np.ndarray:
+    """(..., P) float64 xy distances [m] of the N (N - 1) / 2 object pairs i < j of (..., N, 2)."""
+    i, j = np.triu_indices(xy.shape[-2], k=1)
+    return np.linalg.norm(xy[..., i, :] - xy[..., j, :], axis=-1)
+
+
+def singulation_cost(poses: np.ndarray, tau: float) -> np.ndarray:
+    """Sum over pairs of max(tau - d_ij, 0) at the terminal poses.
+
+    Args:
+        poses: (K, H, N, 4, 4) float64 predicted poses, base frame. tau: [m].
+
+    Returns:
+        (K,) float64 [m]; 0 for a single object.
+    """
+    return np.maximum(tau - pair_distances(poses[:, -1, :, :2, 3]), 0.0).sum(axis=-1)
+
+
+def interactive_moving_cost(poses: np.ndarray, target: int, goal: np.ndarray) -> np.ndarray:
+    """Eq. 16 on the terminal poses (the planar dynamics keep the target's height).
+
+    Args:
+        poses: (K, H, N, 4, 4) float64 predicted poses, base frame. goal: (2,) float64 xy [m].
+
+    Returns:
+        (K,) float64 [m^2].
+    """
+    return np.sum((poses[:, -1, target, :2, 3] - goal) ** 2, axis=-1)
+
+
+def within_workspace(poses: np.ndarray, table_z: float, cell: CellGeometry) -> np.ndarray:
+    """Whether object centres are inside the workspace footprint and not below the table.
+
+    Args:
+        poses: (..., N, 4, 4) float64 object poses, base frame.
+
+    Returns:
+        (...,) bool, True where every object of the scene is.
+    """
+    (x0, x1), (y0, y1), _ = cell.workspace_bounds
+    x, y, z = poses[..., 0, 3], poses[..., 1, 3], poses[..., 2, 3]
+    ok = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z >= table_z)
+    return np.asarray(ok.all(axis=-1))
+
+
+def task_cost(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
+              planner: GraspPlanner | None = None) -> np.ndarray:
+    """Cost of K predicted sequences, infinite where the workspace constraint is broken.
+
+    Args:
+        task: the task.
+        poses: (K, H, N, 4, 4) float64 predicted poses after each push, base frame.
+        scene: the shapes and table (its ``poses`` are not used).
+        cell: the workspace.
+        planner: required for the grasping tasks.
+
+    Returns:
+        (K,) float64 costs (units of the task's cost, see the module docstring).
+    """
+    k_count, horizon = poses.shape[:2]
+    if task.kind is TaskKind.MOVING:
+        cost = moving_cost(poses, task)
+    elif task.kind is TaskKind.SINGULATION:
+        cost = singulation_cost(poses, task.tau)
+    elif task.kind is TaskKind.INTERACTIVE_MOVING:
+        cost = interactive_moving_cost(poses, task.target, task.goal_array[0])
+    else:
+        if planner is None:
+            raise ValueError(f"task {task.kind} needs a GraspPlanner")
+        cost = np.full(k_count, 1.0 + task.grasp_step_penalty * horizon)
+        open_ = np.ones(k_count, dtype=bool)  # no valid grasp found at an earlier step
+        for step in range(horizon):
+            # A sequence cut before this step repeats its last state: nothing new to test.
+            fresh = open_ & ((step == 0) | np.any(poses[:, step] != poses[:, step - 1],
+                                                  axis=(1, 2, 3)))
+            rows = np.flatnonzero(fresh)
+            if len(rows) == 0:
+                continue
+            batch = Scene(poses[rows, step], scene.sizes, scene.e1, scene.e2, scene.table_z)
+            done = planner.terminal_cost(batch, task.target) == 0.0
+            cost[rows[done]] = task.grasp_step_penalty * (step + 1)
+            open_[rows[done]] = False
+    feasible = within_workspace(poses, scene.table_z, cell).all(axis=1)
+    return np.where(feasible, cost, np.inf)
+
+
+def objects_on_table(poses: np.ndarray, table_z: float, cell: CellGeometry) -> bool:
+    """Whether every observed object is still on the table, inside the workspace.
+
+    Args:
+        poses: (N, 4, 4) float64 observed poses, base frame.
+    """
+    return bool(within_workspace(poses, table_z, cell))
+
+
+def task_done(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
+              planner: GraspPlanner | None = None) -> bool:
+    """Whether the task is achieved in an observed (true) state.
+
+    A scene with an object off the table / outside the workspace is never done. The step limit
+    of a trial is the caller's and never makes a trial a success.
+
+    Args:
+        task: the task.
+        poses: (N, 4, 4) float64 observed object poses, base frame.
+        scene: the observed shapes and table (its ``poses`` are not used).
+        cell: the workspace.
+        planner: required for the grasping tasks.
+    """
+    if not objects_on_table(poses, scene.table_z, cell):
+        return False
+    xy = poses[:, :2, 3]
+    if task.kind is TaskKind.MOVING:
+        distances = np.sqrt(_assigned_squares(xy[None], task)[0])
+        return bool(distances.mean() < task.goal_tolerance)
+    if task.kind is TaskKind.SINGULATION:
+        return bool(np.all(pair_distances(xy) >= task.tau))
+    if task.kind is TaskKind.INTERACTIVE_MOVING:
+        return bool(np.linalg.norm(xy[task.target] - task.goal_array[0]) < task.goal_tolerance)
+    if planner is None:
+        raise ValueError(f"task {task.kind} needs a GraspPlanner")
+    observed = Scene(poses[None], scene.sizes, scene.e1, scene.e2, scene.table_z)
+    return bool(planner.terminal_cost(observed, task.target)[0] == 0.0)

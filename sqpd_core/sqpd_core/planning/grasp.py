@@ -1,0 +1,246 @@
+"""Grasp candidates, their collision check and kinematic feasibility (appendix C.3, eq. 14/15).
+
+Candidates (rule-based, as in appendix C.3): the object's body axis closest to vertical is its
+*up* axis, the other two are horizontal. Five approach directions: top-down (hand z = -base z)
+and four side approaches, horizontal, against the faces of the two horizontal body axes. For each
+approach direction the fingers close along each body axis perpendicular to the approach
+whose extent (the distance between the antipodal contacts on the two opposite faces, 2 a) is at
+most ``max_opening`` (7 cm; the Franka Hand opens 8 cm); ``num_offsets`` contact positions along
+the remaining axis, each with the hand also turned by pi about its approach axis, give
+``2 num_offsets`` = 6 grasps per direction and closing axis (appendix C.3: 6 per direction, 30
+in all; here both closing axes are kept when both fit, so a small cube gets 12 top-down grasps
+and at most 60 in all). The tool tip sits ``grasp_depth``
+inside the top face (top-down) or the approached face (side).
+
+A candidate is valid (eq. 15) when the open gripper (``max_width``) is collision-free on its
+approach (a straight line of ``approach_distance`` along the hand z axis into the grasp) against
+every recognised object, the target included (the fingers straddle it, the palm stays above
+it), and the table (:mod:`sqpd_core.planning.gripper`), and when the hand pose has an inverse
+kinematics solution within the arm's joint limits (:mod:`sqpd_core.kinematics.ik`). Eq. 14's
+terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from sqpd_core.kinematics.franka import ARM_IDS, FrankaArm, arm_model
+from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
+from sqpd_core.planning.gripper import CollisionConfig, Scene, sweep_collision, table_collision
+
+
+class GraspKind(StrEnum):
+    """Approach of a grasp."""
+
+    TOP = "top"
+    SIDE = "side"
+
+
+@dataclass(frozen=True)
+class GraspConfig:
+    """Grasp candidates, their checks and the arm they are for."""
+
+    max_opening: float = 0.07  # largest distance between the antipodal contacts [m]
+    num_offsets: int = 3  # contact positions along the grasped face per approach direction
+    offset_fraction: float = 0.5  # the positions span +- this fraction of that half-extent [-]
+    grasp_depth: float = 0.02  # tool tip inside the top / approached face [m]
+    approach_distance: float = 0.10  # straight approach into the grasp, along hand z [m]
+    kinds: tuple[GraspKind, ...] = (GraspKind.TOP, GraspKind.SIDE)  # approaches generated
+    arm_id: str = "panda"  # the arm whose IK and joint limits decide feasibility
+    ik: IKConfig = field(default_factory=IKConfig)
+    collision: CollisionConfig = field(default_factory=CollisionConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("max_opening", "grasp_depth", "approach_distance"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be finite and > 0 [m], got {value}")
+        gripper = self.collision.gripper
+        if self.max_opening + 2 * self.collision.object_margin >= gripper.max_width:
+            raise ValueError(f"max_opening {self.max_opening} m + 2 object_margin must stay "
+                             f"below the gripper's opening {gripper.max_width} m")
+        if self.num_offsets < 1:
+            raise ValueError(f"num_offsets must be >= 1, got {self.num_offsets}")
+        if not 0.0 <= self.offset_fraction < 1.0:
+            raise ValueError(f"offset_fraction must be in [0, 1), got {self.offset_fraction}")
+        if not self.kinds or not all(isinstance(k, GraspKind) for k in self.kinds):
+            raise ValueError(f"kinds must be a non-empty tuple of GraspKind, got {self.kinds}")
+        if self.arm_id not in ARM_IDS:
+            raise ValueError(f"arm_id {self.arm_id!r} unknown; one of {', '.join(ARM_IDS)}")
+
+
+@dataclass(frozen=True)
+class GraspCandidates:
+    """C grasps of one object, base frame.
+
+    Attributes:
+        hand: (C, 4, 4) float64 hand poses (``<arm_id>_hand``) at the grasp.
+        tcp: (C, 3) float64 tool-tip positions [m].
+        opening: (C,) float64 distance between the antipodal contacts [m].
+        kind: (C,) object array of GraspKind.
+    """
+
+    hand: np.ndarray
+    tcp: np.ndarray
+    opening: np.ndarray
+    kind: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.opening)
+
+
+def _hand_pose(approach: np.ndarray, closing: np.ndarray, tcp: np.ndarray,
+               tcp_offset: float) -> np.ndarray:
+    """(4, 4) float64 hand pose with z = ``approach``, y = ``closing`` (unit, orthogonal), tool
+    tip at ``tcp`` (3,) [m]."""
+    pose = np.eye(4)
+    pose[:3, 0] = np.cross(closing, approach)
+    pose[:3, 1] = closing
+    pose[:3, 2] = approach
+    pose[:3, 3] = tcp - tcp_offset * approach
+    return pose
+
+
+def grasp_candidates(pose: np.ndarray, size: np.ndarray, config: GraspConfig) -> GraspCandidates:
+    """The rule-based candidates of the module docstring for one object.
+
+    Args:
+        pose: (4, 4) float64 object pose, base frame (superquadric body frame).
+        size: (3,) float64 half-extents [m].
+
+    Returns:
+        Up to 60 candidates (none when the object is wider than ``max_opening`` every way).
+    """
+    R, centre = pose[:3, :3], pose[:3, 3]
+    up = int(np.argmax(np.abs(R[2])))
+    flat = [a for a in range(3) if a != up]
+    axes = {a: R[:, a] for a in range(3)}
+    for a in flat:  # the horizontal body axes, projected onto the table plane
+        v = np.array([axes[a][0], axes[a][1], 0.0])
+        axes[a] = v / np.linalg.norm(v)
+    axes[up] = np.array([0.0, 0.0, 1.0])
+    top = centre[2] + size[up]
+    tcp_offset = config.collision.gripper.tcp_offset
+    offsets = np.linspace(-1.0, 1.0, config.num_offsets) * config.offset_fraction
+    if config.num_offsets == 1:
+        offsets = np.zeros(1)
+    hands, tcps, openings, kinds = [], [], [], []
+
+    def add(approach: np.ndarray, across: list[int], base: np.ndarray, kind: GraspKind) -> None:
+        """Grasps closing along each body axis of ``across`` narrow enough for the hand."""
+        for closing in (a for a in across if 2 * size[a] <= config.max_opening):
+            (slide,) = [a for a in across if a != closing]
+            for offset in offsets:
+                tcp = base + offset * size[slide] * axes[slide]
+                for turn in (1.0, -1.0):  # the hand turned by pi about its approach axis
+                    hands.append(_hand_pose(approach, turn * axes[closing], tcp, tcp_offset))
+                    tcps.append(tcp)
+                    openings.append(2 * size[closing])
+                    kinds.append(kind)
+
+    if GraspKind.TOP in config.kinds:
+        depth = min(config.grasp_depth, size[up])
+        add(np.array([0.0, 0.0, -1.0]), flat, np.array([*centre[:2], top - depth]),
+            GraspKind.TOP)
+    if GraspKind.SIDE in config.kinds:
+        for a in flat:
+            (other,) = [b for b in flat if b != a]
+            for sign in (1.0, -1.0):
+                normal = sign * axes[a]
+                depth = min(config.grasp_depth, size[a])
+                base = np.array([*centre[:2], centre[2]]) + (size[a] - depth) * normal
+                add(-normal, [other, up], base, GraspKind.SIDE)
+    if not hands:
+        return GraspCandidates(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros(0),
+                               np.zeros(0, dtype=object))
+    return GraspCandidates(np.array(hands), np.array(tcps), np.array(openings),
+                           np.array(kinds, dtype=object))
+
+
+def grasp_collision(scene: Scene, hand: np.ndarray, config: GraspConfig) -> np.ndarray:
+    """Whether grasps collide on their approach, open gripper, against every object and the table.
+
+    Args:
+        scene: K scenes, one per grasp.
+        hand: (K, 4, 4) float64 hand poses at the grasp, base frame.
+
+    Returns:
+        (K,) bool, True for a grasp to reject.
+    """
+    width = config.collision.gripper.max_width
+    k_count = len(hand)
+    hit = table_collision(hand, width, scene.table_z, config.collision)
+    approach = hand[:, :3, 2]
+    everything = np.ones(scene.poses.shape[:2], dtype=bool)
+    # The grasp pose alone first (cheap, rejects most in clutter), then the approach line.
+    hit |= sweep_collision(hand, approach, np.zeros(k_count), width, scene,
+                           everything & ~hit[:, None], config.collision)
+    start = hand.copy()
+    start[:, :3, 3] -= config.approach_distance * approach
+    hit |= sweep_collision(start, approach, np.full(k_count, config.approach_distance), width,
+                           scene, everything & ~hit[:, None], config.collision)
+    return hit
+
+
+@dataclass(frozen=True)
+class GraspChoice:
+    """A valid grasp (eq. 15) of one scene.
+
+    Attributes:
+        hand: (4, 4) float64 hand pose at the grasp, base frame.
+        q: (7,) float64 joints [rad] reaching it, within the arm's limits.
+        opening: distance between the antipodal contacts [m].
+        kind: the approach.
+    """
+
+    hand: np.ndarray
+    q: np.ndarray
+    opening: float
+    kind: GraspKind
+
+
+class GraspPlanner:
+    """Grasp feasibility of a target in many scenes (eq. 14), for one arm.
+
+    Not thread-safe (owns the pinocchio model).
+    """
+
+    def __init__(self, config: GraspConfig) -> None:
+        self.config = config
+        self.arm: FrankaArm = arm_model(config.arm_id)
+
+    def best_grasps(self, scene: Scene, target: int) -> list[GraspChoice | None]:
+        """The first valid grasp of ``target`` in each of the K scenes (None where none is).
+
+        Candidates are generated per scene (the target's predicted pose), collision-checked
+        in one batch, then IK runs on the collision-free ones in order until one succeeds.
+        """
+        k_count = scene.poses.shape[0]
+        per_scene = [grasp_candidates(scene.poses[k, target], scene.sizes[target], self.config)
+                     for k in range(k_count)]
+        counts = np.array([len(c) for c in per_scene])
+        choices: list[GraspChoice | None] = [None] * k_count
+        if counts.sum() == 0:
+            return choices
+        owner = np.repeat(np.arange(k_count), counts)
+        hands = np.concatenate([c.hand for c in per_scene if len(c)])
+        stacked = Scene(scene.poses[owner], scene.sizes, scene.e1, scene.e2, scene.table_z)
+        free = ~grasp_collision(stacked, hands, self.config)
+        first = np.concatenate([[0], np.cumsum(counts)])
+        for k in range(k_count):
+            for c in np.flatnonzero(free[first[k]:first[k + 1]]):
+                hand = per_scene[k].hand[c]
+                result = solve_hand_ik(self.arm, hand, ik_seeds(self.arm, hand), self.config.ik)
+                if result.success:
+                    choices[k] = GraspChoice(hand, result.q, float(per_scene[k].opening[c]),
+                                             GraspKind(per_scene[k].kind[c]))
+                    break
+        return choices
+
+    def terminal_cost(self, scene: Scene, target: int) -> np.ndarray:
+        """Eq. 14 for each of the K scenes: (K,) float64, 0 with a valid grasp, else 1."""
+        return np.array([0.0 if g is not None else 1.0 for g in self.best_grasps(scene, target)])

@@ -1,0 +1,203 @@
+"""Sampling-based MPC for the pushing tasks (appendix D.3, E.4).
+
+One call of :func:`plan_push` is one MPC step on the recognised scene:
+
+1. The first push of every sequence is drawn from the push candidates of appendix D.1
+   (:func:`~sqpd_core.planning.push_sampler.push_candidates`), after the gripper sweep check of
+   appendix C.3 (:func:`~sqpd_core.planning.gripper.push_collision`) rejected the colliding ones.
+   The object is drawn uniformly among the objects that have a valid candidate (never the target
+   in interactive moving), then a candidate uniformly among that object's. With horizon 1 and
+   at most K valid candidates, every valid candidate is evaluated once instead.
+2. Later pushes (horizon > 1) are object-relative rows drawn on the same grid (object,
+   direction, height, standoff index) against the object's *predicted* pose: their standoff is
+   the predicted footprint's support plus the sampler's clearance and steps. Each is checked on
+   its predicted scene; a sequence is cut before its first colliding push.
+3. All K sequences of a step go through the dynamics model in one batched ``predict`` call.
+4. Costs (:mod:`sqpd_core.planning.costs`) on the predicted poses, infinite where the workspace
+   constraint is broken; the best sequence's first push is returned.
+
+Actions are the object-relative rows of the PredictPush contract: (object index, yaw [rad, base
+frame], height above the table [m], standoff from the object's centre [m]).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sqpd_core.cell import CellGeometry
+from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
+from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
+from sqpd_core.planning.costs import Task, TaskKind, task_cost
+from sqpd_core.planning.grasp import GraspPlanner
+from sqpd_core.planning.gripper import CollisionConfig, Scene, push_collision
+from sqpd_core.planning.push_sampler import (
+    PushSamplerConfig,
+    footprint_support,
+    object_tops,
+    push_candidates,
+)
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Settings of one MPC step."""
+
+    num_sequences: int = 100  # K sampled action sequences (appendix D.3)
+    horizon: int = 0  # H pushes per sequence; 0 = the task's (1, or 3 for grasping)
+    sampler: PushSamplerConfig = field(default_factory=PushSamplerConfig)  # the push grid
+    collision: CollisionConfig = field(default_factory=CollisionConfig)  # sweep rejection
+    cell: CellGeometry = field(default_factory=CellGeometry)  # workspace constraint
+
+    def __post_init__(self) -> None:
+        if self.num_sequences < 1:
+            raise ValueError(f"num_sequences must be >= 1, got {self.num_sequences}")
+        if self.horizon < 0:
+            raise ValueError(f"horizon must be >= 0 (0 = the task's), got {self.horizon}")
+        if self.sampler.push_distance != self.cell.push_distance:
+            raise ValueError(f"sampler.push_distance {self.sampler.push_distance} m must be the "
+                             f"cell's {self.cell.push_distance} m (what the models predict)")
+
+
+@dataclass(frozen=True)
+class MPCResult:
+    """The outcome of one MPC step.
+
+    Attributes:
+        action: (4,) float64 object-relative row of the chosen first push.
+        start: (3,) float64 its push point, base frame [m]. yaw: its direction [rad].
+        predicted: (H, N, 4, 4) float64 predicted poses after each push of the best sequence.
+        cost: its cost (inf when every sequence breaks the workspace constraint).
+        actions: (K, H, 4) float64 every sampled sequence. costs: (K,) float64 their costs.
+        valid_steps: (K,) int64 pushes of each sequence that passed the collision check.
+        num_candidates: first-push candidates before the collision check.
+        num_rejected: of those, rejected by it.
+    """
+
+    action: np.ndarray
+    start: np.ndarray
+    yaw: float
+    predicted: np.ndarray
+    cost: float
+    actions: np.ndarray
+    costs: np.ndarray
+    valid_steps: np.ndarray
+    num_candidates: int
+    num_rejected: int
+
+
+def _pushable(task: Task, n: int) -> np.ndarray:
+    """(N,) bool: the objects a push may aim at (never the target of interactive moving)."""
+    allowed = np.ones(n, dtype=bool)
+    if task.kind is TaskKind.INTERACTIVE_MOVING:
+        allowed[task.target] = False
+    return allowed
+
+
+def _first_pushes(objects: ObjectSet, shape_class: np.ndarray, task: Task, config: MPCConfig,
+                  rng: np.random.Generator, k: int, exhaustive: bool
+                  ) -> tuple[np.ndarray, int, int]:
+    """(K', 4) float64 object-relative first pushes, the candidate count and the rejections."""
+    cands = push_candidates(objects.poses, objects.sizes, shape_class, objects.table_z,
+                            config.sampler)
+    keep = _pushable(task, objects.num_objects)[cands.object_index]
+    index, start, yaw = cands.object_index[keep], cands.start[keep], cands.yaw[keep]
+    scene = Scene(np.broadcast_to(objects.poses, (len(yaw), *objects.poses.shape)),
+                  objects.sizes, objects.e1, objects.e2, objects.table_z)
+    hit = push_collision(scene, shape_class, start, yaw, index, config.collision)
+    index, start, yaw = index[~hit], start[~hit], yaw[~hit]
+    if len(yaw) == 0:
+        return np.zeros((0, 4)), int(keep.sum()), int(hit.sum())
+    if exhaustive and len(yaw) <= k:
+        chosen = np.arange(len(yaw))
+    else:
+        owners = np.unique(index)
+        picked = owners[rng.integers(len(owners), size=k)]
+        chosen = np.empty(k, dtype=np.int64)
+        for o in owners:
+            rows = np.flatnonzero(picked == o)
+            options = np.flatnonzero(index == o)
+            chosen[rows] = options[rng.integers(len(options), size=len(rows))]
+    index, start, yaw = index[chosen], start[chosen], yaw[chosen]
+    direction = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+    standoff = np.einsum("kd,kd->k", objects.poses[index, :2, 3] - start[:, :2], direction)
+    rows = np.stack([index.astype(np.float64), yaw, start[:, 2] - objects.table_z, standoff],
+                    axis=1)
+    return rows, int(keep.sum()), int(hit.sum())
+
+
+def _later_pushes(poses: np.ndarray, objects: ObjectSet, shape_class: np.ndarray, task: Task,
+                  sampler: PushSamplerConfig, rng: np.random.Generator) -> np.ndarray:
+    """(K, 4) float64 object-relative pushes drawn on the grid against predicted ``poses``
+    (K, N, 4, 4), as in step 2 of the module docstring."""
+    k, n = poses.shape[:2]
+    heights = sampler.tip_clearance + sampler.height_step * np.arange(sampler.num_heights)
+    tops = object_tops(objects.poses, objects.sizes) - objects.table_z - sampler.top_margin
+    allowed = np.flatnonzero(_pushable(task, n) & (heights[0] < tops))
+    index = allowed[rng.integers(len(allowed), size=k)]
+    yaw = 2 * np.pi * rng.integers(sampler.num_directions, size=k) / sampler.num_directions
+    num_heights = np.maximum((heights[None, :] < tops[index, None]).sum(axis=1), 1)
+    height = heights[np.floor(rng.random(k) * num_heights).astype(np.int64)]
+    direction = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+    support = np.diagonal(footprint_support(poses[np.arange(k), index], objects.sizes[index],
+                                            shape_class[index], -direction))
+    standoff = (support + sampler.finger_clearance
+                + sampler.standoff_step * rng.integers(sampler.num_standoffs, size=k))
+    return np.stack([index.astype(np.float64), yaw, height, standoff], axis=1)
+
+
+def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray, task: Task,
+              config: MPCConfig, rng: np.random.Generator,
+              planner: GraspPlanner | None = None) -> MPCResult | None:
+    """One MPC step: the best first push for ``task`` on the recognised scene.
+
+    Args:
+        model: the dynamics model (e.g. ``create_backend("sqpdnet")``).
+        objects: the recognised scene, base frame.
+        shape_class: (N,) ShapeClass values of the objects.
+        task: the task.
+        config: the MPC settings.
+        rng: the source of every random draw.
+        planner: the grasp planner, required for the grasping tasks.
+
+    Returns:
+        The chosen push with its predicted poses and cost, or None when no push candidate is
+        collision-free.
+    """
+    horizon = config.horizon or task.default_horizon
+    k = config.num_sequences
+    first, num_candidates, num_rejected = _first_pushes(
+        objects, shape_class, task, config, rng, k, exhaustive=horizon == 1)
+    if len(first) == 0:
+        return None
+    k = len(first)
+    scene_shape = Scene(np.broadcast_to(objects.poses, (k, *objects.poses.shape)),
+                        objects.sizes, objects.e1, objects.e2, objects.table_z)
+    actions = np.empty((k, horizon, 4))
+    predicted = np.empty((k, horizon, *objects.poses.shape))
+    valid = np.ones(k, dtype=bool)
+    valid_steps = np.zeros(k, dtype=np.int64)
+    poses = scene_shape.poses.copy()
+    for step in range(horizon):
+        rows = first if step == 0 else _later_pushes(poses, objects, shape_class, task,
+                                                     config.sampler, rng)
+        push = resolve_pushes(rows, ActionFrame.OBJECT_RELATIVE, poses, objects.table_z)
+        if step > 0:
+            scene = Scene(poses, objects.sizes, objects.e1, objects.e2, objects.table_z)
+            valid &= ~push_collision(scene, shape_class, push.start, push.yaw,
+                                     rows[:, 0].astype(np.int64), config.collision)
+        nxt = model.predict(poses, objects, push)
+        poses = np.where(valid[:, None, None, None], nxt, poses)
+        valid_steps += valid
+        actions[:, step] = rows
+        predicted[:, step] = poses
+    # A sequence cut before step t keeps its last valid state from then on.
+    costs = task_cost(task, predicted, scene_shape, config.cell, planner)
+    best = int(np.argmin(costs))
+    start = resolve_pushes(actions[best:best + 1, 0], ActionFrame.OBJECT_RELATIVE,
+                           objects.poses[None], objects.table_z)
+    return MPCResult(action=actions[best, 0].copy(), start=start.start[0],
+                     yaw=float(start.yaw[0]), predicted=predicted[best], cost=float(costs[best]),
+                     actions=actions, costs=costs, valid_steps=valid_steps,
+                     num_candidates=num_candidates, num_rejected=num_rejected)

@@ -1,0 +1,299 @@
+"""Planning core: gripper sweep check, grasps + IK, task costs and the MPC (shipped SQPD-Net)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sqpd_core.cell import CellGeometry
+from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
+from sqpd_core.dynamics.registry import create_backend
+from sqpd_core.geometry import se2_pose
+from sqpd_core.kinematics.franka import arm_model
+from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
+from sqpd_core.planning.costs import (
+    Task,
+    TaskKind,
+    goal_assignment,
+    moving_cost,
+    singulation_cost,
+    task_cost,
+    task_done,
+)
+from sqpd_core.planning.grasp import GraspConfig, GraspKind, GraspPlanner, grasp_candidates
+from sqpd_core.planning.gripper import (
+    CollisionConfig,
+    GripperModel,
+    Scene,
+    push_collision,
+    push_hand_poses,
+)
+from sqpd_core.planning.mpc import MPCConfig, plan_push
+
+CELL = CellGeometry()
+TABLE_Z = CELL.table_z
+BOX = 0
+
+
+@pytest.fixture(scope="module")
+def sqpdnet() -> DynamicsModel:
+    return create_backend("sqpdnet", precision="float32", num_threads=1)
+
+
+@pytest.fixture(scope="module")
+def planner() -> GraspPlanner:
+    return GraspPlanner(GraspConfig())
+
+
+def boxes(xy: list[tuple[float, float]], halves: list[tuple[float, float, float]],
+          yaws: list[float] | None = None) -> ObjectSet:
+    """Boxes resting on the cell's table at ``xy`` [m] with half-extents ``halves`` [m]."""
+    x, y = np.array(xy, dtype=np.float64).T
+    poses = se2_pose(x, y, np.zeros(len(x)) if yaws is None else np.array(yaws))
+    sizes = np.array(halves, dtype=np.float64)
+    poses[:, 2, 3] = TABLE_Z + sizes[:, 2]
+    n = len(sizes)
+    return ObjectSet(poses, sizes, np.full(n, 0.2), np.full(n, 0.2), TABLE_Z)
+
+
+def scene_of(objects: ObjectSet, k: int = 1) -> Scene:
+    return Scene(np.broadcast_to(objects.poses, (k, *objects.poses.shape)), objects.sizes,
+                 objects.e1, objects.e2, objects.table_z)
+
+
+def one_push(objects: ObjectSet, start: tuple[float, float, float], yaw: float,
+             target: int) -> bool:
+    """Whether the push sweep check rejects one push."""
+    shapes = np.zeros(objects.num_objects, dtype=np.int64)
+    return bool(push_collision(scene_of(objects), shapes, np.array([start]), np.array([yaw]),
+                               np.array([target]), CollisionConfig())[0])
+
+
+# --- gripper sweep ---------------------------------------------------------------------------
+
+
+def test_a_push_whose_free_travel_passes_through_another_object_is_rejected() -> None:
+    target = ((0.45, 0.0), (0.02, 0.02, 0.03))
+    start = (0.45 - 0.02 - 0.075, 0.0, TABLE_Z + 0.01)  # 7.5 cm behind the box, pushing +x
+    alone = boxes([target[0]], [target[1]])
+    assert not one_push(alone, start, 0.0, 0)
+    # A 1.6 cm thin plate standing between the start and the box, clear of the descent.
+    blocked = boxes([target[0], (0.395, 0.0)], [target[1], (0.008, 0.05, 0.03)])
+    assert one_push(blocked, start, 0.0, 0)
+    beside = boxes([target[0], (0.395, 0.17)], [target[1], (0.008, 0.05, 0.03)])
+    assert not one_push(beside, start, 0.0, 0)  # the same plate off the push line
+
+
+def test_descent_onto_an_object_and_a_push_below_the_table_are_rejected() -> None:
+    objects = boxes([(0.45, 0.0), (0.37, 0.0)], [(0.02, 0.02, 0.02), (0.03, 0.03, 0.08)])
+    start = (0.45 - 0.02 - 0.035, 0.0, TABLE_Z)
+    assert one_push(objects, start, 0.0, 0)  # the hand comes down on the tall box behind
+    clear = boxes([(0.45, 0.0)], [(0.02, 0.02, 0.02)])
+    assert not one_push(clear, start, 0.0, 0)
+    assert one_push(clear, (start[0], 0.0, TABLE_Z - 0.01), 0.0, 0)  # fingers into the table
+
+
+def test_the_sweep_check_follows_the_executed_push_primitive() -> None:
+    push = pytest.importorskip("sim_bridge.push")
+    from sim_bridge.cell.robot_config import TOOL_TIP_OFFSET
+
+    tool, gripper = CollisionConfig().tool, GripperModel()
+    config = push.PushConfig()
+    assert (tool.pitch, tool.tip_standoff, tool.approach_height) == (
+        config.pitch, config.tip_standoff, config.approach_height)
+    assert gripper.tcp_offset == TOOL_TIP_OFFSET
+    start, yaw = np.array([0.41, -0.07, TABLE_Z + 0.048]), 0.7
+    hand = push_hand_poses(start[None], np.array([yaw]), tool, gripper)[0]
+    tip = push.push_tool_pose(start, yaw, config)
+    np.testing.assert_allclose(hand @ np.array([0, 0, TOOL_TIP_OFFSET, 1.0]), tip[:, 3],
+                               atol=1e-12)
+    np.testing.assert_allclose(hand[:3, :3], tip[:3, :3], atol=1e-12)
+
+
+# --- grasps and IK ---------------------------------------------------------------------------
+
+
+def test_an_object_wider_than_the_hand_every_way_has_no_grasp(planner: GraspPlanner) -> None:
+    wide = boxes([(0.45, 0.05)], [(0.045, 0.05, 0.04)])
+    assert len(grasp_candidates(wide.poses[0], wide.sizes[0], planner.config)) == 0
+    assert planner.terminal_cost(scene_of(wide), 0)[0] == 1.0
+
+
+def test_a_4cm_box_has_a_feasible_top_grasp_by_ik(planner: GraspPlanner) -> None:
+    small = boxes([(0.45, 0.05)], [(0.02, 0.02, 0.02)], yaws=[0.4])
+    (choice,) = planner.best_grasps(scene_of(small), 0)
+    assert choice is not None and choice.kind is GraspKind.TOP
+    assert choice.opening == pytest.approx(0.04)
+    arm = planner.arm
+    assert arm.within_limits(choice.q)
+    np.testing.assert_allclose(arm.hand_pose(choice.q), choice.hand, atol=2e-3)
+    tcp = choice.hand @ np.array([0, 0, planner.config.collision.gripper.tcp_offset, 1.0])
+    assert tcp[2] == pytest.approx(TABLE_Z + 0.04 - planner.config.grasp_depth)
+    # The same box hemmed in by two tall boxes on its sides cannot be grasped.
+    hemmed = boxes([(0.45, 0.05), (0.45, 0.11), (0.45, -0.01)],
+                   [(0.02, 0.02, 0.02), (0.06, 0.035, 0.06), (0.06, 0.035, 0.06)], [0.0] * 3)
+    assert planner.terminal_cost(scene_of(hemmed), 0)[0] == 1.0
+
+
+@pytest.mark.parametrize("arm_id", ["panda", "fr3"])
+def test_ik_recovers_reachable_hand_poses_within_the_joint_limits(arm_id: str) -> None:
+    arm, rng = arm_model(arm_id), np.random.default_rng(3)
+    lower, upper = np.array(arm.limits.lower), np.array(arm.limits.upper)
+    solved = 0
+    for _ in range(20):
+        target = arm.hand_pose(rng.uniform(lower, upper))
+        result = solve_hand_ik(arm, target, ik_seeds(arm, target), IKConfig())
+        assert arm.within_limits(result.q)
+        if result.success:
+            solved += 1
+            np.testing.assert_allclose(arm.hand_pose(result.q)[:3, 3], target[:3, 3], atol=1e-3)
+    assert solved >= 17
+    far = np.eye(4)
+    far[:3, 3] = (1.5, 0.0, 0.3)  # beyond the arm's reach
+    assert not solve_hand_ik(arm, far, ik_seeds(arm, far), IKConfig()).success
+
+
+# --- costs -----------------------------------------------------------------------------------
+
+
+def poses_at(xy: np.ndarray) -> np.ndarray:
+    """(K, 1, N, 4, 4) poses at table height with centres ``xy`` (K, N, 2)."""
+    poses = se2_pose(xy[..., 0], xy[..., 1], np.zeros(xy.shape[:-1]))
+    poses[..., 2, 3] = TABLE_Z + 0.02
+    return poses[:, None]
+
+
+def test_costs_have_their_hand_computed_values() -> None:
+    xy = np.array([[[0.40, 0.00], [0.50, 0.10]]])
+    labelled = Task(TaskKind.MOVING, goals=((0.50, 0.10), (0.40, 0.04)), labelled=True)
+    unlabelled = Task(TaskKind.MOVING, goals=((0.50, 0.10), (0.40, 0.04)))
+    # Labelled: ((0.1^2 + 0.1^2) + (0.1^2 + 0.06^2)) / 2; assigned: (0.04^2 + 0) / 2.
+    assert moving_cost(poses_at(xy), labelled)[0] == pytest.approx(0.0168)
+    assert moving_cost(poses_at(xy), unlabelled)[0] == pytest.approx(0.0008)
+    three = np.array([[[0.30, 0.0], [0.40, 0.0], [0.60, 0.0]]])
+    assert singulation_cost(poses_at(three), 0.2)[0] == pytest.approx(0.1 + 0.0 + 0.0)
+    assert singulation_cost(poses_at(three), 0.05)[0] == 0.0
+    objects = boxes([(0.4, 0.0)], [(0.02, 0.02, 0.02)])
+    gone = np.array([[[CELL.workspace_bounds[0][1] + 0.01, 0.0], [0.4, 0.0]]])
+    for task in (unlabelled, Task(TaskKind.SINGULATION),
+                 Task(TaskKind.INTERACTIVE_MOVING, goals=((0.3, 0.0),), target=1)):
+        two = boxes([(0.4, 0.0), (0.5, 0.0)], [(0.02, 0.02, 0.02)] * 2)
+        assert task_cost(task, poses_at(gone), scene_of(two), CELL)[0] == np.inf
+    interactive = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.3, 0.0),), target=0)
+    assert task_cost(interactive, poses_at(np.array([[[0.4, 0.05]]])), scene_of(objects),
+                     CELL)[0] == pytest.approx(0.0125)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.2, 0.6), st.floats(-0.2, 0.2)), min_size=1, max_size=4),
+       st.permutations(range(4)), st.integers(0, 2**31))
+def test_the_unlabelled_moving_cost_ignores_the_goals_order(
+        goals: list[tuple[float, float]], order: list[int], seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform([0.2, -0.2], [0.6, 0.2], (3, len(goals), 2))
+    shuffled = [goals[i] for i in order if i < len(goals)]
+    a = moving_cost(poses_at(xy), Task(TaskKind.MOVING, goals=tuple(goals)))
+    b = moving_cost(poses_at(xy), Task(TaskKind.MOVING, goals=tuple(shuffled)))
+    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+    # The optimum is no worse than the identity labelling.
+    rows, cols = goal_assignment(xy[0], np.array(goals))
+    identity = np.mean(np.sum((xy[0] - np.array(goals)) ** 2, axis=-1))
+    assert a[0] <= identity + 1e-15
+    assert len(rows) == len(cols) == len(goals)
+
+
+def test_task_done_judges_the_observed_state(planner: GraspPlanner) -> None:
+    objects = boxes([(0.45, 0.0)], [(0.02, 0.02, 0.02)])
+    moving = Task(TaskKind.MOVING, goals=((0.55, 0.0),))
+    at = objects.poses.copy()
+    at[0, 0, 3] = 0.53
+    assert task_done(moving, at, scene_of(objects), CELL)
+    assert not task_done(moving, objects.poses, scene_of(objects), CELL)  # right y, wrong x
+    off = at.copy()
+    off[0, :3, 3] = (0.55, 0.0, TABLE_Z - 0.2)  # at the goal's xy but fallen off the table
+    assert not task_done(moving, off, scene_of(objects), CELL)
+    pair = boxes([(0.40, 0.0), (0.61, 0.0)], [(0.02, 0.02, 0.02)] * 2)
+    assert task_done(Task(TaskKind.SINGULATION), pair.poses, scene_of(pair), CELL)
+    close = boxes([(0.40, 0.0), (0.59, 0.0)], [(0.02, 0.02, 0.02)] * 2)
+    assert not task_done(Task(TaskKind.SINGULATION), close.poses, scene_of(close), CELL)
+    grasp = Task(TaskKind.GRASP_CLUTTER, target=0)
+    assert task_done(grasp, objects.poses, scene_of(objects), CELL, planner)
+
+
+# --- MPC with the shipped SQPD-Net -----------------------------------------------------------
+
+
+def test_mpc_moves_a_box_towards_its_goal(sqpdnet: DynamicsModel) -> None:
+    objects = boxes([(0.40, 0.0)], [(0.03, 0.03, 0.03)])
+    task = Task(TaskKind.MOVING, goals=((0.50, 0.0),))
+    result = plan_push(sqpdnet, objects, np.zeros(1, dtype=np.int64), task, MPCConfig(),
+                       np.random.default_rng(0))
+    assert result is not None
+    still = moving_cost(objects.poses[None, None], task)[0]  # no motion: 0.01 m^2
+    assert result.cost < 0.2 * still
+    assert math.cos(result.yaw) > 0.9  # it pushes towards +x
+    np.testing.assert_allclose(result.predicted[-1, 0, :2, 3], (0.5, 0.0), atol=0.03)
+    assert result.num_candidates == 64 and len(result.costs) <= 64
+
+
+def test_mpc_singulates_two_touching_boxes(sqpdnet: DynamicsModel) -> None:
+    objects = boxes([(0.40, 0.0), (0.46, 0.0)], [(0.03, 0.03, 0.03)] * 2)
+    task = Task(TaskKind.SINGULATION)
+    result = plan_push(sqpdnet, objects, np.zeros(2, dtype=np.int64), task, MPCConfig(),
+                       np.random.default_rng(1))
+    assert result is not None
+    before = singulation_cost(objects.poses[None, None], task.tau)[0]
+    assert result.cost < before - 0.05
+    gap = np.linalg.norm(np.diff(result.predicted[-1, :, :2, 3], axis=0))
+    assert gap > 0.06 + 0.05
+    # Pushes starting between the touching boxes come down on the other box: rejected.
+    assert 0 < result.num_rejected < result.num_candidates
+
+
+def test_mpc_interactive_moving_never_pushes_the_target(sqpdnet: DynamicsModel) -> None:
+    objects = boxes([(0.45, 0.0), (0.52, 0.0)], [(0.025, 0.025, 0.03), (0.03, 0.03, 0.03)])
+    task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.35, 0.0),), target=0)
+    result = plan_push(sqpdnet, objects, np.zeros(2, dtype=np.int64), task, MPCConfig(),
+                       np.random.default_rng(2))
+    assert result is not None
+    assert np.all(result.actions[:, :, 0] == 1)
+    still = task_cost(task, objects.poses[None, None], scene_of(objects), CELL)[0]
+    assert result.cost < still
+    assert math.cos(result.yaw) < -0.9  # push the other box into the target, towards -x
+
+
+def test_mpc_grasping_in_clutter_clears_the_target(sqpdnet: DynamicsModel,
+                                                   planner: GraspPlanner) -> None:
+    # A 4 cm cube with a tall box touching its +y side: no top grasp fits; the box must go.
+    objects = boxes([(0.45, 0.0), (0.45, 0.062)], [(0.02, 0.02, 0.02), (0.04, 0.04, 0.06)])
+    task = Task(TaskKind.GRASP_CLUTTER, target=0)
+    shapes = np.zeros(2, dtype=np.int64)
+    assert not task_done(task, objects.poses, scene_of(objects), CELL, planner)
+    result = plan_push(sqpdnet, objects, shapes, task, MPCConfig(num_sequences=60),
+                       np.random.default_rng(4), planner)
+    assert result is not None
+    assert result.cost < 1.0
+    assert result.predicted.shape == (3, 2, 4, 4)
+    grasped = min(i for i in range(3) if planner.terminal_cost(
+        Scene(result.predicted[i][None], objects.sizes, objects.e1, objects.e2, TABLE_Z),
+        0)[0] == 0.0)
+    assert result.cost == pytest.approx(task.grasp_step_penalty * (grasped + 1))
+
+
+def test_mpc_is_reproducible_for_a_seed(sqpdnet: DynamicsModel) -> None:
+    objects = boxes([(0.40, 0.0), (0.46, 0.02)], [(0.03, 0.03, 0.03)] * 2)
+    task = Task(TaskKind.MOVING, goals=((0.5, 0.1), (0.3, -0.1)))
+    config = MPCConfig(num_sequences=20, horizon=2)
+    a = plan_push(sqpdnet, objects, np.zeros(2, dtype=np.int64), task, config,
+                  np.random.default_rng(7))
+    b = plan_push(sqpdnet, objects, np.zeros(2, dtype=np.int64), task, config,
+                  np.random.default_rng(7))
+    assert a is not None and b is not None
+    np.testing.assert_array_equal(a.actions, b.actions)
+    np.testing.assert_array_equal(a.costs, b.costs)
+    assert a.predicted.shape == (2, 2, 4, 4)
+    assert np.isfinite(a.cost)
