@@ -1,4 +1,5 @@
-"""The cell's geometry: the one owner of the table height, the workspace box and the push length.
+"""The cell's geometry: the one owner of the table height, the workspace box, the push length and
+the nominal wrist-camera mount.
 
 Every other place (the simulated cell, preprocessing, the push sampler, the dynamics service, the
 benchmark, the node parameters' defaults) takes these values from :class:`CellGeometry`; nothing
@@ -54,3 +55,17 @@ class CellGeometry:
         (cx, cy), (sx, sy) = self.workspace_center, self.workspace_size
         return ((cx - sx / 2, cx + sx / 2), (cy - sy / 2, cy + sy / 2),
                 (self.table_z, self.table_z + self.workspace_height))
+
+
+#: Nominal pose of ``depth_camera_link`` (optical: x right, y down, z forward) in the
+#: ``panda_hand`` frame (4 x 4, m). Bracket CAD value for a wrist-mounted Azure Kinect: the
+#: depth camera's optical axis is parallel to the hand z axis (the approach direction), 7 cm off
+#: it along hand +x (clear of the 6 cm thick hand body and outside the fingers' plane, hand y)
+#: and 3 cm forward of the flange. The optical x/y axes are the hand's x/y. On the real robot
+#: replace it by the hand-eye calibration result; the perception side reads the same parameter.
+DEFAULT_HAND_TO_CAMERA: tuple[tuple[float, ...], ...] = (
+    (1.0, 0.0, 0.0, 0.07),
+    (0.0, 1.0, 0.0, 0.0),
+    (0.0, 0.0, 1.0, 0.03),
+    (0.0, 0.0, 0.0, 1.0),
+)

@@ -13,9 +13,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Header
 
-from sim_bridge.cell.config import DEFAULT_CAPTURE_JOINTS, DEFAULT_HAND_TO_CAMERA
+from sim_bridge.cell.config import DEFAULT_CAPTURE_JOINTS
 from sqpd_core import pointcloud2 as pc2
-from sqpd_core.cell import CellGeometry
+from sqpd_core.cell import DEFAULT_HAND_TO_CAMERA, CellGeometry
 from sqpd_core.geometry import invert_pose, pose_from_pos_quat, transform_points
 from sqpd_core.kinematics import arm_model
 from sqpd_interfaces.srv import ResetScene
@@ -54,7 +54,8 @@ def test_scene_cloud_of_the_simulated_cell(launch, ros) -> None:
     stamps: set[tuple[int, int]] = set()
     ros.node.create_subscription(
         PointCloud2, "/points2", lambda m: stamps.add((m.header.stamp.sec, m.header.stamp.nanosec)),
-        QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        # Deep queue: two clouds arriving between spins must both be recorded.
+        QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
     reset = ros.node.create_client(ResetScene, "/sim/reset_scene")
     assert ros.spin_until(reset.service_is_ready, 60.0), bridge.log()
     response = ros.call(reset, ResetScene.Request(object_set="known", num_objects=3, seed=4),

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sim_bridge.cell.camera import intrinsics_matrix
 from sim_bridge.cell.robot_config import RobotConfig
-from sqpd_core.cell import CellGeometry
+from sqpd_core.cell import DEFAULT_HAND_TO_CAMERA, CellGeometry
 
 __all__ = ["DEFAULT_CAPTURE_JOINTS", "DEFAULT_HAND_TO_CAMERA", "CameraConfig", "CellConfig"]
 
@@ -46,20 +46,6 @@ FloatArray = NDArray[np.float64]
 #: about 0.87 m. Joint 6 stays >= 0.6 rad so that the same numbers are valid on an FR3 (limit
 #: 0.5445 rad; joint 4 = -0.86 rad, limit -0.1518 rad). Recompute if the cell or mount changes.
 DEFAULT_CAPTURE_JOINTS: tuple[float, ...] = (0.0, -0.67, 0.0, -0.86, 0.0, 0.60, 0.7854)
-
-#: Nominal pose of ``depth_camera_link`` (optical: x right, y down, z forward) in the
-#: ``panda_hand`` frame (4 x 4, m). Bracket CAD value for a wrist-mounted Azure Kinect: the
-#: depth camera's optical axis is parallel to the hand z axis (the approach direction), 7 cm off
-#: it along hand +x (clear of the 6 cm thick hand body and outside the fingers' plane, hand y)
-#: and 3 cm forward of the flange. The optical x/y axes are the hand's x/y. On the real robot
-#: replace it by the hand-eye calibration result; the perception side reads the same parameter.
-DEFAULT_HAND_TO_CAMERA: tuple[tuple[float, ...], ...] = (
-    (1.0, 0.0, 0.0, 0.07),
-    (0.0, 1.0, 0.0, 0.0),
-    (0.0, 0.0, 1.0, 0.03),
-    (0.0, 0.0, 0.0, 1.0),
-)
-
 
 def _require(condition: bool, name: str, value: object, what: str) -> None:
     """Raise ``ValueError`` naming the field unless ``condition`` holds."""

@@ -32,9 +32,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Header
 
-from sim_bridge.cell.config import DEFAULT_HAND_TO_CAMERA
 from sqpd_core import pointcloud2 as pc2
-from sqpd_core.cell import CellGeometry
+from sqpd_core.cell import DEFAULT_HAND_TO_CAMERA, CellGeometry
 from sqpd_core.geometry import pose_from_pos_quat, pose_to_pos_quat
 from sqpd_core.kinematics import ARM_IDS, arm_model
 from sqpd_core.perception.pipeline import PipelineConfig, preprocess_scene
