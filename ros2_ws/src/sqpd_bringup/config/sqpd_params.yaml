@@ -45,3 +45,22 @@ cloud_preprocessor:
     max_joint_state_age: 0.05  # largest |cloud - joint state| stamp difference [s], 0..10
     joint_state_wait: 0.2    # longest a cloud waits for a joint state at or after it [s], 0..10
     refusal_log_period: 5.0  # one log line per kind of refusal per this period [s], 0..3600
+
+segmentation:
+  ros__parameters:
+    arm_id: panda            # panda | fr3: every /sqpd/scene_cloud must be in <arm_id>_link0
+    method: geometric        # geometric (locally convex connected patches, no training)
+    # Camera position in the base frame x y z [m] the normals are oriented to; roughly is enough
+    # (default: the simulated cell's capture pose; on the real cell, the capture pose's camera).
+    viewpoint: [0.06, 0.0, 0.96]
+    max_points: 65536        # largest /sqpd/scene_cloud accepted (height x width), 1..10000000
+    refusal_log_period: 5.0  # one log line per kind of refusal per this period [s], 0..3600
+
+recognition:
+  ros__parameters:
+    arm_id: panda            # panda | fr3: every /sqpd/segmented_cloud must be in <arm_id>_link0
+    table_z: 0.243           # table top height, base frame [m], -1.0..1.5: where objects rest
+    seed: 0                  # seed of the fit's point subsampling, 0..2147483647
+    max_points: 65536        # largest /sqpd/segmented_cloud accepted (height x width), 1..10000000
+    mesh_resolution: 8       # marker mesh: lattice segments per axis (12 n^2 triangles), 1..64
+    refusal_log_period: 5.0  # one log line per kind of refusal per this period [s], 0..3600

@@ -74,3 +74,61 @@ def cloud_msg(buf: pc2.CloudBuffer, header: Header) -> PointCloud2:
                   for f in buf.fields]
     msg.data = buf.data
     return msg
+
+
+class CloudInputError(ValueError):
+    """A PointCloud2 a node cannot use; ``kind`` names the kind of reason (it keys the node's
+    refusal-log throttle): ``frame``, ``size``, ``layout``, ``fields`` or ``invalid``."""
+
+    def __init__(self, kind: str, reason: str) -> None:
+        super().__init__(reason)
+        self.kind = kind
+
+
+def decode_base_cloud(msg: PointCloud2, frame_id: str, max_points: int, *, label: bool = False
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The points (and labels) of an unorganized base-frame cloud, validated.
+
+    For the clouds the perception nodes pass on (``/sqpd/scene_cloud``,
+    ``/sqpd/segmented_cloud``): every point finite, x y z FLOAT32 count 1, with ``label`` a
+    ``label`` UINT32 count 1 field too; an empty cloud (width 0) is valid and means no objects.
+    The size is checked before the payload is copied.
+
+    Returns:
+        points (N, 3) float32 [m] in ``frame_id``, row-major over height x width; labels (N,)
+        uint32 (0 = no object), all zero when ``label`` is False.
+
+    Raises:
+        CloudInputError: another frame, more than ``max_points`` points, a layout that does not
+            add up (point_step/row_step/offsets/data length), a missing or mistyped field, a
+            non-finite coordinate.
+    """
+    if msg.header.frame_id != frame_id:
+        raise CloudInputError("frame", f"cloud in frame {msg.header.frame_id!r}, expected "
+                              f"{frame_id!r}")
+    count = msg.height * msg.width
+    if count > max_points:
+        raise CloudInputError("size", f"cloud of {msg.height} x {msg.width} = {count} points, "
+                              f"more than max_points = {max_points}")
+    try:
+        buf = cloud_buffer(msg)
+    except ValueError as err:
+        raise CloudInputError("layout", f"bad cloud layout: {err}") from None
+    fields = {f.name: f for f in buf.fields}
+    wanted = {"x": pc2.FLOAT32, "y": pc2.FLOAT32, "z": pc2.FLOAT32}
+    if label:
+        wanted["label"] = pc2.UINT32
+    for name, datatype in wanted.items():
+        if name not in fields:
+            raise CloudInputError("fields", f"cloud lacks field {name!r} (has {sorted(fields)})")
+        if fields[name].datatype != datatype or fields[name].count != 1:
+            raise CloudInputError("fields", f"cloud field {name!r} has datatype "
+                                  f"{fields[name].datatype} count {fields[name].count}; expected "
+                                  f"{datatype} count 1")
+    points = pc2.buffer_to_xyz(buf).reshape(-1, 3)
+    bad = int(np.count_nonzero(~np.isfinite(points).all(axis=1)))
+    if bad:
+        raise CloudInputError("invalid", f"{bad} of the cloud's {count} points are not finite")
+    labels = (pc2.buffer_fields(buf)["label"].reshape(-1) if label
+              else np.zeros(count, dtype=np.uint32))
+    return points, labels
