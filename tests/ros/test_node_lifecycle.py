@@ -18,6 +18,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 
 from sqpd_interfaces.action import MoveGripper
+from sqpd_interfaces.msg import SuperquadricArray
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_msg
 from sqpd_ros.runner import EXIT_BAD_PARAMETER
@@ -46,7 +47,17 @@ BAD_PARAMETERS = [
     ("cloud_preprocessor", ["camera_mount:=static", "base_to_camera:=[0.0, 0.0, 0.0, 1.0]"],
      "base_to_camera", "[0.0, 0.0, 0.0, 1.0]"),
     ("cloud_preprocessor", ["num_points:=0"], "num_points", "0"),
+    ("segmentation", ["method:=learned"], "method", "'learned'"),
+    ("segmentation", ["viewpoint:=[0.3, 0.0]"], "viewpoint", "[0.3, 0.0]"),
+    ("recognition", ["mesh_resolution:=0"], "mesh_resolution", "0"),
+    ("recognition", ["arm_id:=ur5"], "arm_id", "'ur5'"),
 ]
+
+
+#: The topic each node that has no service or action publishes: (type, name).
+OUTPUTS = {"cloud_preprocessor": (PointCloud2, "/sqpd/scene_cloud"),
+           "segmentation": (PointCloud2, "/sqpd/segmented_cloud"),
+           "recognition": (SuperquadricArray, "/sqpd/objects")}
 
 
 def _yaml_parameters(node_name: str) -> dict:
@@ -82,8 +93,8 @@ def _wait_ready(ros, proc, executable: str) -> None:
     if executable == "sim_bridge":
         gripper = ActionClient(ros.node, MoveGripper, "/sim/gripper/move")
         ready = gripper.server_is_ready
-    elif executable == "cloud_preprocessor":
-        ready = ros.node.create_subscription(PointCloud2, "/sqpd/scene_cloud", lambda _: None,
+    elif executable in OUTPUTS:
+        ready = ros.node.create_subscription(*OUTPUTS[executable], lambda _: None,
                                              qos_profile_sensor_data).get_publisher_count
     else:
         ready = ros.node.create_client(PredictPush, "/sqpd/predict_push").service_is_ready
@@ -104,13 +115,15 @@ def test_bad_parameter_is_refused_at_start(launch, executable: str, overrides: l
     assert not any(sign in log for sign in UNCLEAN), log
 
 
-@pytest.mark.parametrize("executable", ["sim_bridge", "dynamics_server", "cloud_preprocessor"])
+@pytest.mark.parametrize("executable", ["sim_bridge", "dynamics_server", "cloud_preprocessor",
+                                        "segmentation", "recognition"])
 def test_params_file_sets_exactly_the_declared_parameters(launch, ros, executable: str,
                                                           tmp_path: Path) -> None:
     # The file as shipped, with one value changed, so that applying it shows.
     content = yaml.safe_load(PARAMS_FILE.read_text())
     changed = {"sim_bridge": ("seed", 5), "dynamics_server": ("backend", "static"),
-               "cloud_preprocessor": ("seed", 3)}[executable]
+               "cloud_preprocessor": ("seed", 3), "segmentation": ("viewpoint", [0.3, 0.0, 1.2]),
+               "recognition": ("seed", 3)}[executable]
     content[executable]["ros__parameters"][changed[0]] = changed[1]
     params_file = tmp_path / "params.yaml"
     params_file.write_text(yaml.safe_dump(content))
