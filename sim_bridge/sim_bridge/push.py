@@ -55,6 +55,7 @@ from numpy.typing import ArrayLike, NDArray
 from sim_bridge.cell.robot import PandaRobot
 from sqpd_core.cell import CellGeometry
 from sqpd_core.geometry.transforms import make_pose, rot_z
+from sqpd_core.planning.gripper import PushToolConfig
 
 __all__ = [
     "PHASES",
@@ -109,14 +110,16 @@ class PushConfig:
     distance: float = CellGeometry.push_distance
     #: Via points along the push line (paper: 10), each solved by IK.
     num_via_points: int = 10
-    #: Tool tilt off vertical, leaning into the push direction [rad] (paper: 15 deg).
-    pitch: float = math.radians(15.0)
+    #: Tool tilt off vertical, leaning into the push direction [rad] (paper: 15 deg). The tool
+    #: geometry's one owner is :class:`sqpd_core.planning.gripper.PushToolConfig`, which the
+    #: planner's sweep check uses too.
+    pitch: float = PushToolConfig.pitch
     #: Tool tip distance behind the push point along the tool axis [m]; 0.0171 = the paper's
     #: finger frame 0.06 m above the push point (0.06 / cos 15deg - (0.1034 - 0.0584)).
-    tip_standoff: float = 0.0171
+    tip_standoff: float = PushToolConfig.tip_standoff
     #: Height of the approach pose above the tool tip's start pose [m] (paper: 0.3; clears the
     #: 0.192 m workspace height from any push height, which ``fast_transit`` relies on).
-    approach_height: float = 0.30
+    approach_height: float = PushToolConfig.approach_height
     #: Lift above the end of the push line after the push [m] (paper: 0.3).
     retreat_height: float = 0.30
     #: Gripper opening during the push [m] (closed).

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sqpd_core.planning.gripper import GripperModel
+
 __all__ = [
     "MAX_GRIPPER_WIDTH",
     "NUM_ARM_JOINTS",
@@ -28,7 +30,7 @@ __all__ = [
 #: hand behind and above the base, out of a front camera's view.
 PANDA_HOME_JOINTS: tuple[float, ...] = (0.1391, -1.5436, 0.1370, -1.9155, 0.0078, 1.1054, 0.9749)
 #: Distance of the tool tip (fingertip pad centre) from the ``panda_hand`` origin along hand z [m].
-TOOL_TIP_OFFSET: float = 0.1034
+TOOL_TIP_OFFSET: float = GripperModel.tcp_offset  # one owner: the planner's gripper model
 #: Maximum gripper opening of the Franka hand [m] (2 x the 0.04 m finger joint limit).
 MAX_GRIPPER_WIDTH: float = 0.08
 #: Franka Panda joint velocity limits (datasheet = the URDF's) [rad/s].

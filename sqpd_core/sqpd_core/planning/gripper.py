@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sqpd_core.cell import DEFAULT_HAND_TO_CAMERA
 from sqpd_core.planning.push_sampler import footprint_support
 from sqpd_core.superquadrics import implicit_function, superquadric_mesh
 
@@ -57,7 +58,10 @@ class GripperModel:
     finger_half: tuple[float, float, float] = (0.011, 0.0105, 0.027)  # one finger [m]
     finger_base_z: float = 0.0584  # where the fingers leave the hand body, hand z [m]
     camera_half: tuple[float, float, float] = (0.0515, 0.0195, 0.063)  # camera housing [m]
-    camera_center: tuple[float, float, float] = (0.07, 0.0, -0.033)  # housing centre [m]
+    # Housing centre [m]: on the optical axis of the nominal mount (cell.DEFAULT_HAND_TO_CAMERA),
+    # its body reaching back behind the flange.
+    camera_center: tuple[float, float, float] = (DEFAULT_HAND_TO_CAMERA[0][3],
+                                                 DEFAULT_HAND_TO_CAMERA[1][3], -0.033)
     tcp_offset: float = 0.1034  # tool tip (fingertip pad centre) on hand z [m]
     max_width: float = 0.08  # largest finger opening of the Franka Hand [m]
     point_spacing: float = 0.01  # spacing of the sampled surface points [m]
