@@ -98,6 +98,8 @@ def _run_train_dynamics(args: argparse.Namespace) -> int:
 
 def register_eval(subparsers: argparse._SubParsersAction) -> None:
     """``sqpd eval dynamics``: every model on the same tuples (docs/ARCHITECTURE.md, Metrics)."""
+    from sqpd_core.dynamics.registry import PRECISIONS
+
     p = subparsers.add_parser("eval", help="evaluate models on a test split",
                               description="Evaluate models on a test split.")
     which = p.add_subparsers(dest="target", metavar="TARGET", required=True)
@@ -113,6 +115,9 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--mlp", type=Path, help="MLP baseline checkpoint (default: the shipped one)")
     d.add_argument("--models", default="sqpdnet,mlp,pybullet,static",
                    help="comma-separated models to evaluate (default all four)")
+    d.add_argument("--precision", choices=PRECISIONS, default="float32",
+                   help="inference precision of the learned models (default float32, the "
+                        "reference; 'auto' is what dynamics_server runs by default)")
     d.add_argument("--limit", type=int, help="only the first N tuples")
     d.add_argument("--json", type=Path, help="write the figures here")
     d.add_argument("--plot", type=Path, help="PNG of representative predictions")
@@ -135,10 +140,13 @@ def _run_eval_dynamics(args: argparse.Namespace) -> int:
     names = [m.strip() for m in args.models.split(",") if m.strip()]
     checkpoints = {name: getattr(args, name) or shipped_checkpoint(name)
                    for name in names if is_learned(name)}
-    models = {name: create_backend(name, **({"checkpoint": checkpoints[name]}
+    models = {name: create_backend(name, **({"checkpoint": checkpoints[name],
+                                            "precision": args.precision}
                                            if name in checkpoints else {}))
               for name in names}
     report = evaluate_models(models, tuples, progress=True)
+    report["precision"] = {name: getattr(model, "precision", None)
+                           for name, model in models.items()}
     report["provenance"] = run_record(data={"split": args.data}, seed=None,
                                       checkpoints=checkpoints)
     print(report_table(report))

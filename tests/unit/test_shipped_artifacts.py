@@ -66,7 +66,8 @@ def recorded() -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def report(tuples: list) -> dict[str, Any]:
-    models = {name: create_backend(name, num_threads=1) for name in ("sqpdnet", "mlp")}
+    models = {name: create_backend(name, num_threads=1, precision="float32")  # as recorded
+              for name in ("sqpdnet", "mlp")}
     models["static"] = create_backend("static")
     return evaluate_models(models, tuples)
 
@@ -160,7 +161,7 @@ def _planar(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_bfloat16_inference_stays_close_to_float32(tuples: list, report: dict) -> None:
-    fp32 = create_backend("sqpdnet", num_threads=1)
+    fp32 = create_backend("sqpdnet", num_threads=1, precision="float32")
     bf16 = create_backend("sqpdnet", precision="bfloat16", num_threads=1)
     position, rotation = [], []
     for t in tuples:
