@@ -6,13 +6,16 @@
 set -euo pipefail
 DATA="${1:-data}"
 RUNS="${2:-runs}"
-EPOCHS="${3:-60}"
+EPOCHS="${3:-80}"
 mkdir -p "$RUNS"
-for model in sqpdnet mlp; do
-  sqpd train dynamics --model "$model" --train "$DATA/train" --val "$DATA/val" \
-    --out "$RUNS/$model" --epochs "$EPOCHS" --batch-size 32 --seed 1 --threads 1 \
-    > "$RUNS/$model.train.log" 2>&1 &
-done
+# SQPD-Net: the TrainConfig defaults (symmetric orientation loss, cosine schedule, 80 epochs);
+# the MLP baseline: the paper's cosine loss at a constant rate, 60 epochs, as shipped.
+sqpd train dynamics --model sqpdnet --train "$DATA/train" --val "$DATA/val" \
+  --out "$RUNS/sqpdnet" --epochs "$EPOCHS" --seed 1 --threads 1 \
+  > "$RUNS/sqpdnet.train.log" 2>&1 &
+sqpd train dynamics --model mlp --train "$DATA/train" --val "$DATA/val" --out "$RUNS/mlp" \
+  --epochs 60 --orientation-loss cosine --lr-schedule constant --seed 1 --threads 1 \
+  > "$RUNS/mlp.train.log" 2>&1 &
 wait
 for split in test_known test_unknown; do
   sqpd eval dynamics --data "$DATA/$split" --sqpdnet "$RUNS/sqpdnet/best.pt" \

@@ -18,8 +18,8 @@ re-run the command above and commit the new file together with the change that m
 figures. The no-motion baseline does not depend on any network, only on the data and the metric
 code, so it must reproduce to 1e-9 (relative). Orderings held: both learned models strictly below
 no-motion on position; SQPD-Net below no-motion on orientation, which the recorded figures show
-(4.35 deg vs 4.89 deg). The MLP's orientation (4.83 deg) is within about 1 % of no-motion's and
-no ordering is claimed for it.
+(yaw 4.04 deg vs 4.89 deg; symmetry-aware 2.55 deg vs 3.40 deg). The MLP's yaw error (4.83 deg)
+is within about 1 % of no-motion's and no ordering is claimed for it.
 """
 
 from __future__ import annotations

@@ -50,6 +50,7 @@ from sqpd_core.dynamics.features import (
 )
 from sqpd_core.dynamics.interface import ObjectSet, PushBatch
 from sqpd_core.dynamics.registry import DEFAULT_PRECISION, DEVICES, PRECISIONS
+from sqpd_core.superquadrics.symmetry import shape_symmetry
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -380,6 +381,7 @@ class LearnedDynamics:
         precision: str = "float32",
         device: str = "cpu",
         provenance: Mapping[str, Any] | None = None,
+        still_round_spin: bool = False,
     ) -> None:
         """
         Args:
@@ -391,7 +393,12 @@ class LearnedDynamics:
                 to :data:`DEFAULT_PRECISION` (:func:`load_model`).
             device: 'cpu' or 'cuda' (:data:`DEVICES`).
             provenance: where the weights came from (checkpoint metadata), for reports.
+            still_round_spin: predict no turn about the vertical for an object that every such
+                turn leaves unchanged (an upright round cylinder). Set for networks trained with
+                the 'symmetric' orientation loss, which gives that turn no target: their output
+                there is arbitrary, and no turn is the prediction that describes the same shape.
         """
+        self.still_round_spin = still_round_spin
         self.device = resolve_device(device)
         self.precision = resolve_precision(precision, self.device)
         self.net = net.to(self.device).eval()
@@ -430,7 +437,28 @@ class LearnedDynamics:
         )
         motion = predict_scene_motion(self.net, self.normalization, features,
                                       precision=self.precision)
+        if self.still_round_spin:
+            motion[..., 2] = np.where(_round_about_vertical(objects, poses), 0.0, motion[..., 2])
         return apply_motion(aligned, motion, self.net.frame)
+
+
+def _round_about_vertical(objects: ObjectSet, poses: np.ndarray) -> NDArray[np.bool_]:
+    """(K, N) bool: the object is unchanged by every turn about the world vertical in its pose
+    (yaw symmetry order 0 of :func:`~sqpd_core.superquadrics.symmetry.yaw_symmetry_order`).
+
+    Args:
+        objects: the N shapes.
+        poses: (K, N, 4, 4) float64 poses, base frame.
+    """
+    out = np.zeros(poses.shape[:2], dtype=bool)
+    for i in range(objects.num_objects):
+        symmetry = shape_symmetry(objects.sizes[i], float(objects.e1[i]), float(objects.e2[i]))
+        axes = symmetry.continuous_axes
+        if len(axes) >= 2:
+            out[:, i] = True
+        elif axes:  # the continuous axis within 5 deg of vertical (as yaw_symmetry_order)
+            out[:, i] = np.abs(poses[:, i, 2, axes[0]]) >= np.cos(np.radians(5.0))
+    return out
 
 
 def checkpoint_payload(
@@ -496,6 +524,8 @@ def load_model(
         torch.set_num_threads(int(num_threads) or usable_cpus())
     net = build_net(data["model"], NetConfig.from_dict(data["net_config"]))
     net.load_state_dict(data["state_dict"])
+    provenance = data.get("provenance") or {}
+    symmetric = provenance.get("train_config", {}).get("orientation_loss") == "symmetric"
     return LearnedDynamics(net, Normalization.from_dict(data["normalization"]),
-                           precision=precision, device=device,
-                           provenance=data.get("provenance"))
+                           precision=precision, device=device, provenance=provenance,
+                           still_round_spin=symmetric)

@@ -19,7 +19,9 @@ LR_SCHEDULES = ("constant", "cosine")
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Hyper-parameters of one training run (defaults: appendix C.2 / reference config).
+    """Hyper-parameters of one training run. The defaults are the recipe of the shipped SQPD-Net
+    (``sqpd_core/assets/README.md``): appendix C.2's network, loss weight and learning rate, with
+    the symmetry-aware orientation loss and a cosine schedule over 80 epochs of 32 scenes.
 
     Attributes:
         model: 'sqpdnet' (SE(2)-equivariant, object-frame inputs) or 'mlp' (world frame).
@@ -43,13 +45,13 @@ class TrainConfig:
     """
 
     model: str = "sqpdnet"
-    epochs: int = 500
-    batch_size: int = 8
+    epochs: int = 80
+    batch_size: int = 32
     lr: float = 5e-4
-    lr_schedule: str = "constant"
+    lr_schedule: str = "cosine"
     weight_decay: float = 0.0
     orientation_weight: float = 0.1
-    orientation_loss: str = "cosine"
+    orientation_loss: str = "symmetric"
     noise_std: float = 0.02
     grad_clip_norm: float | None = None
     seed: int = 1

@@ -57,6 +57,8 @@ LOG_FILE = "train_log.json"
 CURVE_FILE = "loss_curve.png"
 # Fields that may change between a run and its resumption (they do not change the result).
 _RESUMABLE_CHANGES = {"epochs", "device", "num_threads", "eval_batch_size"}
+# What runs saved before a config field existed ran with.
+_BEFORE_FIELD_EXISTED = {"lr_schedule": "constant", "weight_decay": 0.0}
 
 
 @dataclass
@@ -268,10 +270,8 @@ def _check_resumable(saved: dict[str, Any], config: TrainConfig, path: Path) -> 
     """Raise ValueError if ``config`` differs from the run in ``path`` beyond resumable fields."""
     current = asdict(config)
     resumable = _RESUMABLE_CHANGES - ({"epochs"} if config.lr_schedule != "constant" else set())
-    # Runs saved before a field existed ran with its default.
-    defaults = asdict(TrainConfig())
     changed = sorted(k for k in current if k not in resumable
-                     and saved.get(k, defaults[k]) != current[k])
+                     and saved.get(k, _BEFORE_FIELD_EXISTED.get(k)) != current[k])
     if changed:
         details = ", ".join(f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in changed)
         raise ValueError(f"{path}: cannot resume with a different config ({details}); "
