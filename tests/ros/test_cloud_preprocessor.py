@@ -62,11 +62,17 @@ def test_scene_cloud_of_the_simulated_cell(launch, ros) -> None:
                         timeout=60.0)
     assert response.success, response.message
     seen = len(scene)
-    # The second cloud after the reset was rendered after it (one may have been in flight).
-    assert ros.spin_until(lambda: len(scene) >= seen + 2, 60.0), node.log() + bridge.log()
+
+    def stamp(m) -> tuple[int, int]:
+        return (m.header.stamp.sec, m.header.stamp.nanosec)
+
+    # The second cloud after the reset was rendered after it (one may have been in flight); its
+    # stamp must be that of a /points2 cloud (this test's own reader may still be matching, so
+    # wait for one whose input it has seen too).
+    assert ros.spin_until(lambda: len(scene) >= seen + 2 and stamp(scene[-1]) in stamps,
+                          60.0), node.log() + bridge.log()
     msg = scene[-1]
     assert msg.header.frame_id == "panda_link0"
-    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) in stamps
     assert [(f.name, f.offset, f.datatype) for f in msg.fields] == [
         ("x", 0, pc2.FLOAT32), ("y", 4, pc2.FLOAT32), ("z", 8, pc2.FLOAT32)]
     points = _xyz(msg)

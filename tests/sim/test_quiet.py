@@ -66,11 +66,16 @@ def _assert_quiet(out: subprocess.CompletedProcess[str]) -> None:
         assert noise not in out.stderr, f"{noise!r} on stderr:\n{out.stderr}"
 
 
-def test_eval_dynamics_with_the_pybullet_backend_prints_only_its_json() -> None:
+def test_eval_dynamics_with_the_pybullet_backend_prints_only_its_table(tmp_path: Path) -> None:
+    figures = tmp_path / "eval.json"
     out = _run([sys.executable, "-m", "sqpd_core.cli", "eval", "dynamics",
-                "--data", "tests/data/push_small", "--models", "pybullet", "--limit", "3"])
+                "--data", "tests/data/push_small", "--models", "pybullet", "--limit", "3",
+                "--json", str(figures)])
     _assert_quiet(out)
-    report = json.loads(out.stdout)
+    lines = out.stdout.splitlines()
+    assert lines[0].startswith("3 tuples;") and lines[-1].startswith("| pybullet |")
+    assert len(lines) == 5  # caption, blank, header, rule, one model
+    report = json.loads(figures.read_text())
     assert report["num_tuples"] == 3
     assert report["models"]["pybullet"]["count"] == 3
 

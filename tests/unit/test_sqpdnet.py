@@ -473,8 +473,21 @@ def test_train_config_rejects_bad_values(field: str, value: object) -> None:
         TrainConfig(**{field: value})
 
 
+def test_cosine_schedule_rates() -> None:
+    config = TrainConfig(epochs=10, lr=1e-3, lr_schedule="cosine")
+    assert config.learning_rate(0) == pytest.approx(1e-3)
+    assert config.learning_rate(5) == pytest.approx(5e-4)
+    assert config.learning_rate(9) == pytest.approx(1e-3 * (1 + np.cos(0.9 * np.pi)) / 2)
+    assert TrainConfig(epochs=10, lr=1e-3, lr_schedule="constant").learning_rate(9) == 1e-3
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(lr_schedule="step")
+
+
 def test_training_reduces_the_loss_and_resumes_exactly(splits, tmp_path: Path) -> None:
-    config = TrainConfig(model="sqpdnet", epochs=3, batch_size=8, seed=3, num_threads=1)
+    # The loop itself, with the paper's loss at a constant rate (the settings these thresholds
+    # were set with; the default cosine schedule has almost no rate left in the last of 3 epochs).
+    config = TrainConfig(model="sqpdnet", epochs=3, batch_size=8, seed=3, num_threads=1,
+                         lr_schedule="constant", orientation_loss="cosine")
     straight = train(config, splits["train"], splits["val"], tmp_path / "straight",
                      progress=False, command="pytest")
     history = straight["history"]
@@ -487,13 +500,15 @@ def test_training_reduces_the_loss_and_resumes_exactly(splits, tmp_path: Path) -
     log = json.loads((run / "train_log.json").read_text())
     assert log["provenance"]["command"] == "pytest" and log["wall_time_s"] > 0
 
-    short = TrainConfig(model="sqpdnet", epochs=2, batch_size=8, seed=3, num_threads=1)
+    short = TrainConfig(model="sqpdnet", epochs=2, batch_size=8, seed=3, num_threads=1,
+                        lr_schedule="constant", orientation_loss="cosine")
     train(short, splits["train"], splits["val"], tmp_path / "resumed", progress=False)
     resumed = train(config, splits["train"], splits["val"], tmp_path / "resumed", progress=False)
     for a, b in zip(resumed["history"], history, strict=True):
         assert a["val_loss"] == pytest.approx(b["val_loss"], rel=1e-5)
     with pytest.raises(ValueError, match="lr"):
-        train(TrainConfig(epochs=5, lr=1e-3, seed=3), splits["train"], splits["val"],
+        train(TrainConfig(epochs=5, lr=1e-3, seed=3, lr_schedule="constant",
+                          orientation_loss="cosine"), splits["train"], splits["val"],
               tmp_path / "resumed", progress=False)
 
     model = load_model(run / BEST_CHECKPOINT, expected_kind="sqpdnet")
