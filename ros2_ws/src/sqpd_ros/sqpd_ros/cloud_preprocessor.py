@@ -38,6 +38,7 @@ from sqpd_core.geometry import pose_from_pos_quat, pose_to_pos_quat
 from sqpd_core.kinematics import ARM_IDS, arm_model
 from sqpd_core.perception.pipeline import PipelineConfig, preprocess_scene
 from sqpd_ros.conversions import cloud_buffer, cloud_msg
+from sqpd_ros.refusal_log import RefusalLog
 from sqpd_ros.runner import ParameterError, declare, run_node
 
 #: /points2 as sensor data: best effort, only the newest cloud kept (latest wins).
@@ -133,9 +134,8 @@ class CloudPreprocessor(Node):
             "joint state it is posed with [s]", bounds=(0.0, 10.0)))
         self._wait_s = param("joint_state_wait", 0.2, "longest a cloud waits for a joint state "
                              "stamped at or after it [s]", bounds=(0.0, 10.0))
-        self._log_period = param("refusal_log_period", 5.0, "a refusal reason is logged at most "
-                                 "once per this period, per kind of reason [s]",
-                                 bounds=(0.0, 3600.0))
+        log_period = param("refusal_log_period", 5.0, "a refusal reason is logged at most "
+                           "once per this period, per kind of reason [s]", bounds=(0.0, 3600.0))
         if not self._camera_frame:
             raise ParameterError(self, "camera_frame", "", "a non-empty name")
         self._hand_to_camera = _pose_matrix(self, "hand_to_camera", hand_to_camera)
@@ -148,7 +148,7 @@ class CloudPreprocessor(Node):
         # (stamp [ns], (7,) arm joints [rad]) of the last joint states, oldest first
         self._states: deque[tuple[int, np.ndarray]] = deque(maxlen=buffer_size)
         self._pending: tuple[PointCloud2, float] | None = None  # the cloud, its arrival [s]
-        self._last_logged: dict[str, float] = {}
+        self._refusals = RefusalLog(self.get_logger(), log_period)
         self._pub = self.create_publisher(PointCloud2, "/sqpd/scene_cloud", SCENE_QOS)
         self.create_subscription(PointCloud2, "/points2", self._on_cloud, CLOUD_QOS)
         if self._base_to_camera is None:
@@ -170,7 +170,7 @@ class CloudPreprocessor(Node):
         try:
             q = self._arm_joints(msg)
         except InputError as err:
-            self._log_limited(err.kind, f"ignored /joint_states message: {err}")
+            self._refusals.log(err.kind, f"ignored /joint_states message: {err}")
             return
         self._states.append((_nanoseconds(msg.header), q))
         self._process_pending()
@@ -231,22 +231,12 @@ class CloudPreprocessor(Node):
             return
         scene = preprocess_scene(xyz, base_to_camera, self._config, self._rng)
         if not scene.has_objects:
-            self._log_limited("no_objects", scene.reason, warn=False)
+            self._refusals.log("no_objects", scene.reason, warn=False)
         header = Header(stamp=msg.header.stamp, frame_id=self._arm.base_frame)
         self._pub.publish(cloud_msg(pc2.xyz_to_buffer(scene.points), header))
 
     def _refuse(self, err: InputError) -> None:
-        self._log_limited(err.kind, f"refused /points2 cloud: {err}")
-
-    def _log_limited(self, kind: str, text: str, *, warn: bool = True) -> None:
-        """Log ``text`` unless a line of the same ``kind`` went out less than a period ago."""
-        now = time.monotonic()
-        last = self._last_logged.get(kind)
-        if last is not None and now - last < self._log_period:
-            return
-        self._last_logged[kind] = now
-        logger = self.get_logger()
-        (logger.warn if warn else logger.info)(text)
+        self._refusals.log(err.kind, f"refused /points2 cloud: {err}")
 
 
 def _pose7(T: np.ndarray) -> list[float]:
