@@ -37,7 +37,7 @@ from sqpd_core.cell import DEFAULT_HAND_TO_CAMERA, CellGeometry
 from sqpd_core.geometry import pose_from_pos_quat, pose_to_pos_quat
 from sqpd_core.kinematics import ARM_IDS, arm_model
 from sqpd_core.perception.pipeline import PipelineConfig, preprocess_scene
-from sqpd_ros.conversions import cloud_buffer, cloud_msg
+from sqpd_ros.conversions import XYZ_FIELDS, InputError, checked_cloud_buffer, cloud_msg
 from sqpd_ros.refusal_log import RefusalLog
 from sqpd_ros.runner import ParameterError, declare, run_node
 
@@ -50,14 +50,6 @@ POSE_CONSTRAINTS = "7 finite numbers x y z qx qy qz qw with a unit quaternion (n
 _WAIT_POLL_S = 0.02
 #: Range of the table_z parameter [m] (as dynamics_server's).
 TABLE_Z_BOUNDS = (-1.0, 1.5)
-
-
-class InputError(ValueError):
-    """A cloud or joint state the node cannot use; ``kind`` keys the log throttle."""
-
-    def __init__(self, kind: str, reason: str) -> None:
-        super().__init__(reason)
-        self.kind = kind
 
 
 def decode_cloud(msg: PointCloud2, max_points: int) -> np.ndarray:
@@ -74,22 +66,7 @@ def decode_cloud(msg: PointCloud2, max_points: int) -> np.ndarray:
     count = msg.height * msg.width
     if count == 0:
         raise InputError("empty", f"empty cloud ({msg.height} x {msg.width})")
-    if count > max_points:
-        raise InputError("size", f"cloud of {msg.height} x {msg.width} = {count} points, more "
-                         f"than max_points = {max_points}")
-    try:
-        buf = cloud_buffer(msg)
-    except ValueError as err:
-        raise InputError("layout", f"bad cloud layout: {err}") from None
-    fields = {f.name: f for f in buf.fields}
-    for name in ("x", "y", "z"):
-        if name not in fields:
-            raise InputError("fields", f"cloud lacks field {name!r} (has {sorted(fields)})")
-        if fields[name].datatype != pc2.FLOAT32 or fields[name].count != 1:
-            raise InputError("fields", f"cloud field {name!r} has datatype "
-                             f"{fields[name].datatype} count {fields[name].count}; expected "
-                               f"FLOAT32 ({pc2.FLOAT32}) count 1")
-    xyz = pc2.buffer_to_xyz(buf)
+    xyz = pc2.buffer_to_xyz(checked_cloud_buffer(msg, max_points, XYZ_FIELDS))
     if not np.isfinite(xyz).all(axis=-1).any():
         raise InputError("invalid", f"cloud of {count} points has no finite point")
     return xyz

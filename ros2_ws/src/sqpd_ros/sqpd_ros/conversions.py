@@ -6,7 +6,7 @@ messages in memory.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from geometry_msgs.msg import Pose
@@ -76,13 +76,46 @@ def cloud_msg(buf: pc2.CloudBuffer, header: Header) -> PointCloud2:
     return msg
 
 
-class CloudInputError(ValueError):
-    """A PointCloud2 a node cannot use; ``kind`` names the kind of reason (it keys the node's
-    refusal-log throttle): ``frame``, ``size``, ``layout``, ``fields`` or ``invalid``."""
+#: The coordinate fields every cloud of the cell carries (name -> PointField datatype).
+XYZ_FIELDS = {"x": pc2.FLOAT32, "y": pc2.FLOAT32, "z": pc2.FLOAT32}
+
+
+class InputError(ValueError):
+    """A message a node cannot use; ``kind`` names the kind of reason (it keys the node's
+    refusal-log throttle), e.g. ``frame``, ``size``, ``layout``, ``fields`` or ``invalid`` for a
+    PointCloud2."""
 
     def __init__(self, kind: str, reason: str) -> None:
         super().__init__(reason)
         self.kind = kind
+
+
+def checked_cloud_buffer(msg: PointCloud2, max_points: int, wanted: Mapping[str, int]
+                         ) -> pc2.CloudBuffer:
+    """The wire layout of ``msg``, checked before its payload is copied: at most ``max_points``
+    points, a layout that adds up, and each ``wanted`` field (name -> PointField datatype)
+    present with count 1.
+
+    Raises:
+        InputError: kind ``size``, ``layout`` or ``fields``.
+    """
+    count = msg.height * msg.width
+    if count > max_points:
+        raise InputError("size", f"cloud of {msg.height} x {msg.width} = {count} points, "
+                         f"more than max_points = {max_points}")
+    try:
+        buf = cloud_buffer(msg)
+    except ValueError as err:
+        raise InputError("layout", f"bad cloud layout: {err}") from None
+    fields = {f.name: f for f in buf.fields}
+    for name, datatype in wanted.items():
+        if name not in fields:
+            raise InputError("fields", f"cloud lacks field {name!r} (has {sorted(fields)})")
+        if fields[name].datatype != datatype or fields[name].count != 1:
+            raise InputError("fields", f"cloud field {name!r} has datatype "
+                             f"{fields[name].datatype} count {fields[name].count}; expected "
+                             f"{datatype} count 1")
+    return buf
 
 
 def decode_base_cloud(msg: PointCloud2, frame_id: str, max_points: int, *, label: bool = False
@@ -99,36 +132,20 @@ def decode_base_cloud(msg: PointCloud2, frame_id: str, max_points: int, *, label
         uint32 (0 = no object), all zero when ``label`` is False.
 
     Raises:
-        CloudInputError: another frame, more than ``max_points`` points, a layout that does not
+        InputError: another frame, more than ``max_points`` points, a layout that does not
             add up (point_step/row_step/offsets/data length), a missing or mistyped field, a
             non-finite coordinate.
     """
     if msg.header.frame_id != frame_id:
-        raise CloudInputError("frame", f"cloud in frame {msg.header.frame_id!r}, expected "
-                              f"{frame_id!r}")
+        raise InputError("frame", f"cloud in frame {msg.header.frame_id!r}, expected "
+                         f"{frame_id!r}")
+    wanted = {**XYZ_FIELDS, **({"label": pc2.UINT32} if label else {})}
+    buf = checked_cloud_buffer(msg, max_points, wanted)
     count = msg.height * msg.width
-    if count > max_points:
-        raise CloudInputError("size", f"cloud of {msg.height} x {msg.width} = {count} points, "
-                              f"more than max_points = {max_points}")
-    try:
-        buf = cloud_buffer(msg)
-    except ValueError as err:
-        raise CloudInputError("layout", f"bad cloud layout: {err}") from None
-    fields = {f.name: f for f in buf.fields}
-    wanted = {"x": pc2.FLOAT32, "y": pc2.FLOAT32, "z": pc2.FLOAT32}
-    if label:
-        wanted["label"] = pc2.UINT32
-    for name, datatype in wanted.items():
-        if name not in fields:
-            raise CloudInputError("fields", f"cloud lacks field {name!r} (has {sorted(fields)})")
-        if fields[name].datatype != datatype or fields[name].count != 1:
-            raise CloudInputError("fields", f"cloud field {name!r} has datatype "
-                                  f"{fields[name].datatype} count {fields[name].count}; expected "
-                                  f"{datatype} count 1")
     points = pc2.buffer_to_xyz(buf).reshape(-1, 3)
     bad = int(np.count_nonzero(~np.isfinite(points).all(axis=1)))
     if bad:
-        raise CloudInputError("invalid", f"{bad} of the cloud's {count} points are not finite")
+        raise InputError("invalid", f"{bad} of the cloud's {count} points are not finite")
     labels = (pc2.buffer_fields(buf)["label"].reshape(-1) if label
               else np.zeros(count, dtype=np.uint32))
     return points, labels

@@ -41,7 +41,7 @@ from sqpd_core.kinematics import ARM_IDS, arm_model
 from sqpd_core.perception.fitting import FitConfig, FittedSuperquadric, fit_objects
 from sqpd_core.superquadrics.mesh import superquadric_mesh
 from sqpd_interfaces.msg import SuperquadricArray
-from sqpd_ros.conversions import CloudInputError, decode_base_cloud, superquadric_msg
+from sqpd_ros.conversions import InputError, decode_base_cloud, superquadric_msg
 from sqpd_ros.refusal_log import RefusalLog
 from sqpd_ros.runner import declare, run_node
 
@@ -90,7 +90,7 @@ class Recognition(Node):
     def _on_cloud(self, msg: PointCloud2) -> None:
         try:
             points, labels = decode_base_cloud(msg, self._frame, self._max_points, label=True)
-        except CloudInputError as err:
+        except InputError as err:
             self._refusals.log(err.kind, f"refused /sqpd/segmented_cloud: {err}")
             return
         fits = fit_objects(points.astype(np.float64), labels, self._table_z, self._config,

@@ -31,7 +31,7 @@ from sensor_msgs.msg import PointCloud2
 from sqpd_core import pointcloud2 as pc2
 from sqpd_core.kinematics import ARM_IDS, arm_model
 from sqpd_core.perception.segmentation import GeometricSegmenter, SegmentationConfig, Segmenter
-from sqpd_ros.conversions import CloudInputError, cloud_msg, decode_base_cloud
+from sqpd_ros.conversions import InputError, cloud_msg, decode_base_cloud
 from sqpd_ros.refusal_log import RefusalLog
 from sqpd_ros.runner import ParameterError, declare, run_node
 
@@ -77,7 +77,7 @@ class Segmentation(Node):
     def _on_cloud(self, msg: PointCloud2) -> None:
         try:
             points, _ = decode_base_cloud(msg, self._frame, self._max_points)
-        except CloudInputError as err:
+        except InputError as err:
             self._refusals.log(err.kind, f"refused /sqpd/scene_cloud: {err}")
             return
         labels = self._segmenter.segment(points)
