@@ -50,7 +50,7 @@ from sqpd_core.dynamics.features import (
 )
 from sqpd_core.dynamics.interface import ObjectSet, PushBatch
 from sqpd_core.dynamics.registry import DEFAULT_PRECISION, DEVICES, PRECISIONS
-from sqpd_core.superquadrics.symmetry import shape_symmetry
+from sqpd_core.superquadrics.symmetry import VERTICAL_TOL_DEG, shape_symmetry
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -456,8 +456,8 @@ def _round_about_vertical(objects: ObjectSet, poses: np.ndarray) -> NDArray[np.b
         axes = symmetry.continuous_axes
         if len(axes) >= 2:
             out[:, i] = True
-        elif axes:  # the continuous axis within 5 deg of vertical (as yaw_symmetry_order)
-            out[:, i] = np.abs(poses[:, i, 2, axes[0]]) >= np.cos(np.radians(5.0))
+        elif axes:  # the continuous axis near vertical (as yaw_symmetry_order)
+            out[:, i] = np.abs(poses[:, i, 2, axes[0]]) >= np.cos(np.radians(VERTICAL_TOL_DEG))
     return out
 
 

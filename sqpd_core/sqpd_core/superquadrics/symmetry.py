@@ -30,9 +30,18 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ShapeSymmetry", "shape_symmetry", "symmetric_rotation_error", "yaw_symmetry_order"]
+__all__ = [
+    "VERTICAL_TOL_DEG",
+    "ShapeSymmetry",
+    "shape_symmetry",
+    "symmetric_rotation_error",
+    "yaw_symmetry_order",
+]
 
 FloatArray = NDArray[np.float64]
+
+#: A continuous symmetry axis within this of the world vertical counts as vertical [deg].
+VERTICAL_TOL_DEG = 5.0
 
 
 def _signed_permutations() -> FloatArray:
@@ -137,7 +146,7 @@ def symmetric_rotation_error(r_true: ArrayLike, r_pred: ArrayLike,
 
 
 def yaw_symmetry_order(rotation: ArrayLike, symmetry: ShapeSymmetry, *,
-                       vertical_tol_deg: float = 5.0) -> int:
+                       vertical_tol_deg: float = VERTICAL_TOL_DEG) -> int:
     """How many turns about the world vertical leave the object, as it stands, unchanged.
 
     Args:
