@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+from importlib.metadata import entry_points
 from pathlib import Path
+
+EVAL_TARGETS_GROUP = "sqpd.eval_targets"  # entry points adding ``sqpd eval`` targets
 
 
 def register_plot_dataset(subparsers: argparse._SubParsersAction) -> None:
@@ -123,6 +126,10 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--plot", type=Path, help="PNG of representative predictions")
     d.set_defaults(func=_run_eval_dynamics)
     _register_eval_equivariance(which)
+    # Targets that need another package (``sqpd eval perception`` renders sim scenes, so it
+    # lives in sim_bridge) register themselves under this entry-point group.
+    for entry in sorted(entry_points(group=EVAL_TARGETS_GROUP), key=lambda e: e.name):
+        entry.load()(which)
 
 
 def _run_eval_dynamics(args: argparse.Namespace) -> int:

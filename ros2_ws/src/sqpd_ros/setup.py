@@ -22,6 +22,8 @@ setup(
         "console_scripts": [
             "cloud_preprocessor = sqpd_ros.cloud_preprocessor:main",
             "dynamics_server = sqpd_ros.dynamics_server:main",
+            "mpc_planner = sqpd_ros.mpc_planner:main",
+            "push_executor = sqpd_ros.push_executor:main",
             "recognition = sqpd_ros.recognition_node:main",
             "segmentation = sqpd_ros.segmentation_node:main",
             "sim_bridge = sqpd_ros.sim_bridge_node:main",
