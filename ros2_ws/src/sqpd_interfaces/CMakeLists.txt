@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "action/RunTask.action"
   "action/ExecutePush.action"
   "action/MoveGripper.action"
+  "action/ExecuteGrasp.action"
   DEPENDENCIES builtin_interfaces geometry_msgs std_msgs
 )
 
