@@ -56,12 +56,16 @@ class SceneCloud:
             ``inliers`` mask is over the crop's points).
         object_points: object points found before resampling (0 when there are none).
         reason: why there are no objects ('' when there are).
+        labels: (num_points,) uint32 labels carried over from the input points when
+            :func:`preprocess_scene` was given some (evaluation: the simulator's ground truth),
+            else None.
     """
 
     points: np.ndarray
     table: TableFit
     object_points: int
     reason: str
+    labels: np.ndarray | None = None
 
     @property
     def has_objects(self) -> bool:
@@ -99,7 +103,7 @@ def crop_mask(points: np.ndarray, config: PipelineConfig) -> np.ndarray:
 
 
 def preprocess_scene(cloud: np.ndarray, base_to_camera: np.ndarray, config: PipelineConfig,
-                     rng: np.random.Generator) -> SceneCloud:
+                     rng: np.random.Generator, labels: np.ndarray | None = None) -> SceneCloud:
     """One camera frame -> exactly ``config.num_points`` object points in the base frame.
 
     Steps: camera -> base frame (:func:`camera_to_base`), workspace crop (:func:`crop_mask`),
@@ -115,13 +119,19 @@ def preprocess_scene(cloud: np.ndarray, base_to_camera: np.ndarray, config: Pipe
         base_to_camera: (4, 4) float64 camera pose in the base frame [m].
         config: crop, table and output settings.
         rng: draws the RANSAC subset, its hypotheses and the resampling.
+        labels: optional (H, W) or (M,) int labels of the input points, carried through to
+            :attr:`SceneCloud.labels` (the random draws are the same with or without them).
 
     Returns:
         The :class:`SceneCloud`; with fewer than ``min_object_points`` object points, no points
         and a ``reason``.
     """
+    if labels is not None and np.size(labels) * 3 != np.size(cloud):
+        raise ValueError(f"labels: expected one per input point ({np.size(cloud) // 3}), got "
+                         f"{np.size(labels)}")
     base = camera_to_base(cloud, base_to_camera)
-    crop = base[crop_mask(base, config)]
+    in_crop = crop_mask(base, config)
+    crop = base[in_crop]
     table_z = config.geometry.table_z
     fit_points = crop
     if len(crop) > config.max_fit_points:
@@ -130,11 +140,19 @@ def preprocess_scene(cloud: np.ndarray, base_to_camera: np.ndarray, config: Pipe
     heights = crop @ plane.plane[:3] + plane.plane[3]
     on_table = heights <= config.table.removal_margin
     table = TableFit(plane=plane.plane, inliers=on_table, used_prior=plane.used_prior)
-    objects = crop[~on_table & (crop[:, 2] >= table_z)]
+    kept = ~on_table & (crop[:, 2] >= table_z)
+    objects = crop[kept]
     if len(objects) < config.min_object_points:
         reason = (f"no objects: {len(objects)} points above the table in the workspace "
                   f"(fewer than {config.min_object_points}; {len(base)} finite points, "
                   f"{len(crop)} in the crop)")
-        return SceneCloud(np.zeros((0, 3), dtype=np.float32), table, len(objects), reason)
-    points, _ = resample(objects.astype(np.float32), None, config.num_points, rng)
-    return SceneCloud(points, table, len(objects), "")
+        return SceneCloud(np.zeros((0, 3), dtype=np.float32), table, len(objects), reason,
+                          None if labels is None else np.zeros(0, dtype=np.uint32))
+    if labels is None:
+        points, _ = resample(objects.astype(np.float32), None, config.num_points, rng)
+        return SceneCloud(points, table, len(objects), "")
+    finite = np.isfinite(cloud.reshape(-1, 3)).all(axis=1)
+    object_labels = np.asarray(labels).reshape(-1)[finite][in_crop][kept].astype(np.uint32)
+    points, point_labels = resample(objects.astype(np.float32), object_labels,
+                                    config.num_points, rng)
+    return SceneCloud(points, table, len(objects), "", point_labels)

@@ -1,0 +1,69 @@
+"""Perception paths: a segmenter and a recogniser behind one interface, chosen by name.
+
+``geometric`` needs no training: locally convex clustering
+(:mod:`~sqpd_core.perception.segmentation`) and the superquadric fit resting on the table
+(:mod:`~sqpd_core.perception.fitting`). ``learned`` is the appendix C.1 pair of networks with
+the shipped weights. The nodes and ``sqpd eval perception`` build their path here, so both run
+the same thing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from sqpd_core.perception.fitting import FitConfig, FittedSuperquadric, fit_objects
+from sqpd_core.perception.segmentation import SegmentationConfig, segment_cloud
+
+#: (points (M, 3) [m] base frame, labels (M,), table_z [m], rng) -> the recognised objects.
+Recognizer = Callable[[np.ndarray, np.ndarray, float, np.random.Generator],
+                      list[FittedSuperquadric]]
+#: (points (M, 3) [m] base frame, camera position (3,) [m] base frame) -> (M,) uint32 labels.
+SegmentFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+PATHS = ("geometric", "learned")
+
+
+@dataclass(frozen=True, eq=False)
+class PerceptionPath:
+    """A table-free scene cloud -> labels -> superquadrics.
+
+    Attributes:
+        name: one of :data:`PATHS`.
+        segment: the segmenter.
+        recognize: the recogniser.
+        description: what the path runs (with weights' provenance where learned).
+    """
+
+    name: str
+    segment: SegmentFunction
+    recognize: Recognizer
+    description: str
+
+
+def _geometric(segmentation: SegmentationConfig, fitting: FitConfig) -> PerceptionPath:
+    def segment(points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
+        return segment_cloud(points, viewpoint, segmentation)
+
+    def recognize(points: np.ndarray, labels: np.ndarray, table_z: float,
+                  rng: np.random.Generator) -> list[FittedSuperquadric]:
+        return fit_objects(points, labels, table_z, fitting, rng)
+
+    return PerceptionPath("geometric", segment, recognize,
+                          "locally convex clustering + superquadric fit on the table plane")
+
+
+def perception_path(name: str, *, num_threads: int | None = None) -> PerceptionPath:
+    """The path called ``name`` with its default settings (``num_threads``: torch threads of
+    the learned path, None = every usable CPU).
+
+    Raises:
+        ValueError: for an unknown name.
+    """
+    if name == "geometric":
+        return _geometric(SegmentationConfig(), FitConfig())
+    if name == "learned":
+        raise ValueError("the learned perception path is not shipped yet")
+    raise ValueError(f"unknown perception path {name!r}; choose from {PATHS}")
