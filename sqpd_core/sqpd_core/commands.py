@@ -82,6 +82,7 @@ def register_train(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     d.add_argument("--fresh", action="store_true", help="ignore an existing last.pt")
     d.set_defaults(func=_run_train_dynamics)
+    _register_train_perception(which)
 
 
 def _run_train_dynamics(args: argparse.Namespace) -> int:
@@ -96,6 +97,79 @@ def _run_train_dynamics(args: argparse.Namespace) -> int:
                          seed=args.seed, num_threads=args.threads)
     log = train(config, args.train, args.val, args.out, resume=not args.fresh)
     print(json.dumps({k: log[k] for k in ("best", "wall_time_s") if k in log}, indent=2))
+    return 0
+
+
+def _register_train_perception(which: argparse._SubParsersAction) -> None:
+    """``sqpd train segmentation`` / ``sqpd train recognition``: the learned perception nets."""
+    from sqpd_core.perception.training_loop import LoopConfig
+
+    default = LoopConfig()
+    helps = {
+        "segmentation": ("DGCNN instance segmentation (appendix C.1)",
+                         "Train the DGCNN segmentation network (Hungarian-matched loss) on the "
+                         "labelled clouds of push tuples, at reduced scale: a random subsample "
+                         "of --points points per cloud, turned about z and jittered. Validation "
+                         "(mIoU, count accuracy of the whole inference path) and last.pt every "
+                         "--checkpoint-every steps; re-run the same command to resume; best.pt "
+                         "is the best validation mIoU. Prints a JSON summary at the end."),
+        "recognition": ("superquadric recognition network (appendix C.1)",
+                        "Train the recognition network (scene points + segment flag -> "
+                        "position, quaternion, half-extents, exponents; Gross-Boult loss on 512 "
+                        "true surface points) on the true segments of push tuples. Validation "
+                        "(position error [cm], Chamfer [cm] after the table post-processing) "
+                        "and last.pt every --checkpoint-every steps; re-run to resume; best.pt "
+                        "is the lowest validation position error. Prints a JSON summary."),
+    }
+    for network, (short, description) in helps.items():
+        t = which.add_parser(network, help=short, description=description)
+        t.add_argument("--train", type=Path, required=True, help="training split directory")
+        t.add_argument("--val", type=Path, required=True, help="validation split directory")
+        t.add_argument("--out", type=Path, required=True, help="run directory")
+        t.add_argument("--points", type=int, default=512,
+                       help="points per network input (default 512)")
+        t.add_argument("--epochs", type=int, default=default.epochs,
+                       help=f"passes over the training split (default {default.epochs})")
+        t.add_argument("--batch-size", type=int, default=default.batch_size,
+                       help=f"samples per step (default {default.batch_size})")
+        t.add_argument("--lr", type=float, default=default.lr,
+                       help=f"Adam peak learning rate, cosine to 0 (default {default.lr})")
+        t.add_argument("--noise-std", type=float, default=0.001,
+                       help="training jitter sigma [m] (default 0.001, appendix C.1)")
+        t.add_argument("--val-limit", type=int, default=200,
+                       help="validation tuples used, evenly spaced (default 200)")
+        t.add_argument("--checkpoint-every", type=int, default=default.checkpoint_every,
+                       help=f"steps between validations and checkpoints (default "
+                            f"{default.checkpoint_every})")
+        t.add_argument("--seed", type=int, default=default.seed,
+                       help=f"seed (default {default.seed})")
+        t.add_argument("--max-minutes", type=float, default=default.max_minutes,
+                       help=f"wall-time budget of this invocation [min] (default "
+                            f"{default.max_minutes:g})")
+        t.add_argument("--threads", type=int, default=default.threads,
+                       help=f"torch threads (default {default.threads})")
+        t.add_argument("--fresh", action="store_true", help="ignore an existing last.pt")
+        t.set_defaults(func=_run_train_perception)
+
+
+def _run_train_perception(args: argparse.Namespace) -> int:
+    from sqpd_core.perception.training_loop import LoopConfig, train_task
+    from sqpd_core.provenance import run_record
+
+    if args.network == "segmentation":
+        from sqpd_core.perception.seg_training import build_segmentation_task as build
+    else:
+        from sqpd_core.perception.recognition_training import build_recognition_task as build
+    config = LoopConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+                        seed=args.seed, max_minutes=args.max_minutes,
+                        checkpoint_every=args.checkpoint_every, threads=args.threads)
+    task = build(args.train, args.val, points=args.points, val_limit=args.val_limit,
+                 noise_std=args.noise_std, seed=args.seed)
+    provenance = run_record(data={"train": args.train, "val": args.val}, seed=args.seed)
+    provenance |= {"num_train_tuples": task.num_train, "num_val_tuples": task.num_val}
+    log = train_task(task, config, args.out, provenance, resume=not args.fresh)
+    print(json.dumps({k: log[k] for k in ("best", "steps", "total_steps", "train_time_s",
+                                          "wall_time_s")}, indent=2))
     return 0
 
 
