@@ -4,6 +4,12 @@ Every command that writes a result JSON (``sqpd train dynamics``, ``sqpd eval dy
 ``sqpd eval equivariance``, ``sqpd plot-dataset``, ``sqpd generate``, ``sqpd bench``) stores
 :func:`run_record` under the key ``"provenance"`` and writes the file with
 :func:`write_json_atomic`.
+
+Every file a command produces (result JSON, push tuple ``.npz``, checkpoint ``.pt``, figure
+``.png``, generation markers) is written through :func:`atomic_output`: into a hidden temporary
+file next to it, flushed to disk, then renamed over the final name. A process killed at any
+moment (``kill -9``) leaves either the old file or the whole new one, plus at most one
+temporary (``.<name>.<random>.tmp``) that :func:`remove_stale_temporaries` deletes on resume.
 """
 
 from __future__ import annotations
@@ -15,13 +21,19 @@ import shlex
 import subprocess
 import sys
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-__all__ = ["command_line", "git_commit", "git_dirty", "run_record", "sha256_file", "utc_now",
+__all__ = ["TEMPORARY_SUFFIX", "atomic_output", "command_line", "git_commit", "git_dirty",
+           "remove_stale_temporaries", "run_record", "save_figure", "sha256_file", "utc_now",
            "write_json_atomic"]
+
+#: Suffix of the temporaries of :func:`atomic_output` (never a data suffix such as ``.npz``, so
+#: a directory listing by suffix never sees a half-written file).
+TEMPORARY_SUFFIX = ".tmp"
 
 _SOURCE = Path(__file__).resolve().parent  # the checkout this code runs from
 
@@ -128,22 +140,55 @@ def run_record(
     }
 
 
-def write_json_atomic(path: Path, data: Mapping[str, Any]) -> Path:
-    """Write ``data`` as indented JSON: a temporary file in the same directory, flushed to disk,
-    then renamed over ``path``, so ``path`` is either the old file or the whole new one.
-    Parent directories are created. Returns ``path``."""
+@contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """Write a file so that a crash never leaves half of it at ``path``.
+
+    Yields a temporary path in the same directory (``.<name>.<random>.tmp``, mode 0644) for the
+    caller to write the whole file to (``torch.save``, ``savefig(..., format=...)``, a zip
+    archive); when the block ends, the file is flushed to disk and renamed over ``path``, which
+    is therefore either the old file or the whole new one. If the block raises, the temporary is
+    removed and ``path`` is untouched. Parent directories are created.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
+                                suffix=TEMPORARY_SUFFIX)
+    tmp = Path(name)
     try:
         os.fchmod(fd, 0o644)  # mkstemp's 0o600 would survive the rename
-        with os.fdopen(fd, "w") as stream:
-            json.dump(data, stream, indent=2)
-            stream.write("\n")
-            stream.flush()
+        os.close(fd)
+        yield tmp
+        with tmp.open("rb+") as stream:
             os.fsync(stream.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+
+
+def remove_stale_temporaries(directory: str | Path) -> list[Path]:
+    """Delete the temporaries that a killed :func:`atomic_output` left in ``directory`` (call it
+    only where no other process is writing there); returns the paths removed."""
+    stale = sorted(Path(directory).glob(f".*{TEMPORARY_SUFFIX}"))
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
+
+
+def save_figure(figure: Any, path: str | Path, **options: Any) -> Path:
+    """Save a matplotlib figure with :func:`atomic_output`, in the format its suffix names
+    (``.png``, ``.pdf``, ...); ``options`` go to ``savefig`` (e.g. ``dpi``). Returns ``path``."""
+    path = Path(path)
+    with atomic_output(path) as tmp:
+        figure.savefig(tmp, format=path.suffix.lstrip(".").lower(), **options)
     return path
+
+
+def write_json_atomic(path: Path, data: Mapping[str, Any]) -> Path:
+    """Write ``data`` as indented JSON with :func:`atomic_output`, so ``path`` is either the old
+    file or the whole new one. Parent directories are created. Returns ``path``."""
+    with atomic_output(path) as tmp, tmp.open("w") as stream:
+        json.dump(data, stream, indent=2)
+        stream.write("\n")
+    return Path(path)

@@ -12,6 +12,13 @@ last one truncated). Which sequences end up on disk is therefore a function of t
 alone. Tuples are written by the main process only, in that order, so an interrupted run resumes
 where it stopped (``generate.json`` must match).
 
+Interruption at any moment (``kill -9`` included) loses nothing that was committed: every file is
+written with :func:`sqpd_core.provenance.atomic_output` (temporary + rename), and a sequence counts
+as done only once its ``.done`` marker exists, which is written after its tuples. On resume the
+temporaries of the killed run are deleted and the first unfinished sequence of every object count
+is simulated again from its own seed, which rewrites any of its tuples already on disk with the
+same bytes.
+
 Per sequence: drop 1–4 random objects (acceptance rules in :meth:`SimWorld.random_drop`), then
 up to ``pushes`` times: capture the labelled cloud at the capture pose, sample a push (up to
 ``max_tries`` candidates, each rejected and rolled back when a reject rule fires), store the
@@ -39,6 +46,7 @@ from sqpd_core.data.objects import OBJECT_SETS
 from sqpd_core.geometry import transform_points
 from sqpd_core.perception.preprocess import PreprocessConfig, preprocess_cloud
 from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates, sample_push
+from sqpd_core.provenance import remove_stale_temporaries, write_json_atomic
 
 SET_CODES = {name: i for i, name in enumerate(OBJECT_SETS)}  # part of every sequence's seed
 
@@ -223,7 +231,7 @@ class _Progress:
         keep = tuples[: self.quota[count] - self.done[count]]
         for item in keep:
             save_tuple(self.out, item)
-        (self.out / f"{sequence:06d}.done").write_text(json.dumps({"tuples": len(keep)}))
+        write_json_atomic(self.out / f"{sequence:06d}.done", {"tuples": len(keep)})
         self.done[count] += len(keep)
         self.next_j[count] += 1
         return len(keep)
@@ -238,8 +246,8 @@ def _check_or_write_arguments(out: Path, config: GenerateConfig) -> None:
             raise RuntimeError(f"{out} holds a run with other arguments: {stored}; "
                                "use a new --out directory or the same arguments to resume")
     else:
-        out.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(arguments, indent=2))
+        write_json_atomic(path, arguments)
+    remove_stale_temporaries(out)  # what a killed run with these arguments was writing
 
 
 def _schedule(progress: _Progress, in_flight: dict[int, int],

@@ -23,6 +23,7 @@ from sim_bridge.cell.camera import CameraFrame  # noqa: E402
 from sim_bridge.cell.config import CellConfig  # noqa: E402
 from sqpd_core.geometry import transform_points  # noqa: E402
 from sqpd_core.perception.preprocess import PreprocessConfig, preprocess_cloud  # noqa: E402
+from sqpd_core.provenance import save_figure  # noqa: E402
 
 _HEIGHT_RANGE_MM = 10.0  # the height histogram's window above the table top [mm]
 
@@ -93,5 +94,5 @@ def plot_capture(frame: CameraFrame, cell: CellConfig, path: Path, rng: np.rando
     fig.suptitle(f"{title}\nworkspace crop + table cut at table_z + "
                  f"{1000.0 * config.table_margin:g} mm, resampled to {len(cloud)} points: "
                  f"{table} of them are table points that the point noise lifted above the cut")
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)

@@ -9,7 +9,6 @@ timestamps, so a resumed or repeated generation gives byte-identical files for t
 from __future__ import annotations
 
 import io
-import os
 import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from sqpd_core.data.objects import ShapeClass
+from sqpd_core.provenance import atomic_output
 
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)  # fixed member timestamps: reproducible bytes
 
@@ -102,15 +102,14 @@ def save_tuple(directory: Path, item: PushTuple) -> Path:
     """Write ``item`` into ``directory`` atomically; returns the file path."""
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / tuple_filename(int(item.sequence), int(item.step))
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+    with (atomic_output(path) as tmp,
+          zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive):
         for name, array in item.to_arrays().items():
             buffer = io.BytesIO()
             np.lib.format.write_array(buffer, np.asarray(array, order="C"), allow_pickle=False)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_EPOCH)
             info.compress_type = zipfile.ZIP_DEFLATED
             archive.writestr(info, buffer.getvalue())
-    os.replace(tmp, path)
     return path
 
 

@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 from sqpd_core.data.dataset import PushTuple  # noqa: E402
 from sqpd_core.geometry import wrap_angle, yaw_of  # noqa: E402
 from sqpd_core.perception.preprocess import PreprocessConfig  # noqa: E402
+from sqpd_core.provenance import save_figure  # noqa: E402
 
 MOVED_CM = 0.5  # an object counts as moved above this planar displacement [cm]
 
@@ -66,7 +67,7 @@ def plot_motion_distributions(tuples: Iterable[PushTuple], path: Path,
         ax.legend(title="scenes with")
         ax.grid(True, alpha=0.3)
     fig.suptitle(title)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return summary
 
@@ -110,5 +111,5 @@ def plot_labelled_cloud(item: PushTuple, path: Path, title: str) -> None:
     axes[1].set(title="side view (heights exaggerated: axes not to scale)")
     axes[1].legend(fontsize=8, loc="upper right")
     fig.suptitle(f"{title}: the stored {len(item.cloud)}-point cloud, coloured by label")
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)

@@ -23,6 +23,7 @@ from scipy.spatial import ConvexHull
 from sqpd_core.data.dataset import PushTuple
 from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet, PushBatch
+from sqpd_core.provenance import save_figure
 
 __all__ = ["footprint", "plot_equivariance_study", "plot_loss_curves", "plot_predictions"]
 
@@ -44,10 +45,7 @@ def _new_figure(width: float, height: float, dpi: int = 110) -> Figure:
 
 
 def _save(figure: Figure, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path)
-    return path
+    return save_figure(figure, path)
 
 
 def plot_loss_curves(

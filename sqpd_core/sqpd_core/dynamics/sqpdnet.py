@@ -50,6 +50,7 @@ from sqpd_core.dynamics.features import (
 )
 from sqpd_core.dynamics.interface import ObjectSet, PushBatch
 from sqpd_core.dynamics.registry import DEFAULT_PRECISION, DEVICES, PRECISIONS
+from sqpd_core.provenance import atomic_output
 from sqpd_core.superquadrics.symmetry import VERTICAL_TOL_DEG, shape_symmetry
 
 __all__ = [
@@ -477,12 +478,11 @@ def checkpoint_payload(
 
 
 def save_checkpoint(path: Path, payload: Mapping[str, Any]) -> Path:
-    """Write a checkpoint dict atomically (temp file + rename); returns ``path``."""
+    """Write a checkpoint dict with :func:`~sqpd_core.provenance.atomic_output` (a killed
+    writer never leaves half a checkpoint); returns ``path``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(dict(payload), tmp)
-    tmp.replace(path)
+    with atomic_output(path) as tmp:
+        torch.save(dict(payload), tmp)
     return path
 
 

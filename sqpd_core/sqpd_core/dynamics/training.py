@@ -10,6 +10,13 @@ split only, and gradient clipping (if configured) runs after ``backward()``. Val
 per epoch; ``best.pt`` is the epoch with the lowest validation loss and ``last.pt`` (weights +
 optimiser + RNG state) is rewritten after every epoch, so an interrupted run resumes exactly where
 it stopped.
+
+Resuming is exact: the only random source of a run is one explicit ``torch.Generator`` (the
+shuffling and the augmentation noise; the initialisation is seeded), saved in ``last.pt`` with the
+weights, the normalisation, the optimiser state and the history, and the learning rate is a
+function of the epoch. Every file is written with :func:`sqpd_core.provenance.atomic_output`, so a
+run killed at any moment (``kill -9``) leaves the previous ``last.pt`` whole; re-running the same
+command deletes the killed run's temporaries and redoes the unfinished epoch.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ from sqpd_core.dynamics.sqpdnet import (
     save_checkpoint,
 )
 from sqpd_core.dynamics.train_config import TrainConfig
-from sqpd_core.provenance import run_record, utc_now, write_json_atomic
+from sqpd_core.provenance import remove_stale_temporaries, run_record, utc_now, write_json_atomic
 
 __all__ = [
     "BEST_CHECKPOINT",
@@ -121,6 +128,7 @@ def _train(
     started = time.perf_counter()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out_dir)  # what a killed run was writing
     device = torch.device(config.device)
     frame = MODEL_CLASSES[config.model].frame
     train_set = PushSampleDataset.from_dir(train_dir, frame, progress=progress)
