@@ -121,17 +121,20 @@ def _register_train_perception(which: argparse._SubParsersAction) -> None:
                         "and last.pt every --checkpoint-every steps; re-run to resume; best.pt "
                         "is the lowest validation position error. Prints a JSON summary."),
     }
+    points = {"segmentation": 512, "recognition": 256}
+    batch = {"segmentation": default.batch_size, "recognition": 16}
     for network, (short, description) in helps.items():
         t = which.add_parser(network, help=short, description=description)
         t.add_argument("--train", type=Path, required=True, help="training split directory")
         t.add_argument("--val", type=Path, required=True, help="validation split directory")
         t.add_argument("--out", type=Path, required=True, help="run directory")
-        t.add_argument("--points", type=int, default=512,
-                       help="points per network input (default 512)")
+        t.add_argument("--points", type=int, default=points[network],
+                       help=f"points per network input (default {points[network]})")
         t.add_argument("--epochs", type=int, default=default.epochs,
                        help=f"passes over the training split (default {default.epochs})")
-        t.add_argument("--batch-size", type=int, default=default.batch_size,
-                       help=f"samples per step (default {default.batch_size})")
+        t.add_argument("--batch-size", type=int, default=batch[network],
+                       help=f"clouds (segmentation) or objects (recognition) per step "
+                            f"(default {batch[network]})")
         t.add_argument("--lr", type=float, default=default.lr,
                        help=f"Adam peak learning rate, cosine to 0 (default {default.lr})")
         t.add_argument("--noise-std", type=float, default=0.001,

@@ -47,10 +47,14 @@ BAD_PARAMETERS = [
     ("cloud_preprocessor", ["camera_mount:=static", "base_to_camera:=[0.0, 0.0, 0.0, 1.0]"],
      "base_to_camera", "[0.0, 0.0, 0.0, 1.0]"),
     ("cloud_preprocessor", ["num_points:=0"], "num_points", "0"),
-    ("segmentation", ["method:=learned"], "method", "'learned'"),
+    ("segmentation", ["method:=dgcnn"], "method", "'dgcnn'"),
+    ("segmentation", ["method:=learned", "checkpoint:=/nonexistent/seg.pt"], "checkpoint",
+     "'/nonexistent/seg.pt'"),
     ("segmentation", ["viewpoint:=[0.3, 0.0]"], "viewpoint", "[0.3, 0.0]"),
     ("recognition", ["mesh_resolution:=0"], "mesh_resolution", "0"),
     ("recognition", ["arm_id:=ur5"], "arm_id", "'ur5'"),
+    ("recognition", ["checkpoint:=/some/recognition.pt"], "checkpoint",
+     "'/some/recognition.pt'"),
 ]
 
 

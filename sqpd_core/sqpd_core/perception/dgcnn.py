@@ -45,9 +45,12 @@ from torch import nn
 from torch.nn import functional
 
 from sqpd_core.cell import CellGeometry
+from sqpd_core.dynamics.checkpoints import ASSETS
+from sqpd_core.dynamics.sqpdnet import usable_cpus
 
 SEGMENTATION_FORMAT = "sqpd-segmentation"  # checkpoint "format" field
 SEGMENTATION_VERSION = 1
+SHIPPED_SEGMENTATION = "dgcnn_segmentation.pt"  # the shipped weights, in sqpd_core/assets
 INPUT_SCALE = 10.0  # network input = centred base-frame coordinates [m] times this [1/m]
 EDGE_CHANNELS = (64, 64, 128, 256)  # EdgeConv widths (appendix C.1)
 NEGATIVE_SLOPE = 0.2  # LeakyReLU
@@ -316,13 +319,28 @@ def segmentation_payload(net: SegmentationNet, provenance: Mapping[str, Any]
             "state_dict": net.state_dict(), "provenance": dict(provenance)}
 
 
-def load_segmentation_net(path: str | Path) -> SegmentationNet:
+def set_threads(num_threads: int | None) -> None:
+    """``torch.set_num_threads`` (process-wide) unless None; 0 = every usable CPU."""
+    if num_threads is None:
+        return
+    if int(num_threads) < 0:
+        raise ValueError(f"num_threads: expected >= 0 (0 = every usable CPU), got {num_threads}")
+    torch.set_num_threads(int(num_threads) or usable_cpus())
+
+
+def load_segmentation_net(path: str | Path | None = None, *, num_threads: int | None = None
+                          ) -> SegmentationNet:
     """The network of a checkpoint written by :func:`segmentation_payload`, in eval mode.
+
+    Args:
+        path: the checkpoint; None = the shipped ``assets/dgcnn_segmentation.pt``.
+        num_threads: if given, torch threads for inference (process-wide); 0 = every usable CPU.
 
     Raises:
         ValueError: not a segmentation checkpoint, or an unsupported version or input scale.
     """
-    data = torch.load(Path(path), map_location="cpu", weights_only=True)
+    path = ASSETS / SHIPPED_SEGMENTATION if path is None else Path(path)
+    data = torch.load(path, map_location="cpu", weights_only=True)
     if not isinstance(data, dict) or data.get("format") != SEGMENTATION_FORMAT:
         raise ValueError(f"{path}: not an sqpd segmentation checkpoint")
     if data.get("version") != SEGMENTATION_VERSION:
@@ -331,6 +349,14 @@ def load_segmentation_net(path: str | Path) -> SegmentationNet:
     if not math.isclose(float(data["input_scale"]), INPUT_SCALE):
         raise ValueError(f"{path}: trained with input scale {data['input_scale']}, this code "
                          f"uses {INPUT_SCALE}")
+    set_threads(num_threads)
     net = SegmentationNet(SegNetConfig.from_dict(data["net_config"]))
     net.load_state_dict(data["state_dict"])
     return net.eval()
+
+
+def load_segmenter(path: str | Path | None = None, *, table_z: float = CellGeometry.table_z,
+                   num_threads: int | None = None,
+                   config: InferenceConfig = InferenceConfig()) -> LearnedSegmenter:
+    """A :class:`LearnedSegmenter` with the network of ``path`` (None = the shipped weights)."""
+    return LearnedSegmenter(load_segmentation_net(path, num_threads=num_threads), table_z, config)

@@ -49,7 +49,10 @@ cloud_preprocessor:
 segmentation:
   ros__parameters:
     arm_id: panda            # panda | fr3: every /sqpd/scene_cloud must be in <arm_id>_link0
-    method: geometric        # geometric (locally convex connected patches, no training)
+    method: geometric        # geometric (locally convex connected patches, no training) | learned (DGCNN)
+    checkpoint: ""           # learned method's weights; "" = the ones shipped in sqpd_core/assets
+    table_z: 0.243           # table top height, base frame [m], -1.0..1.5: learned heights from it
+    num_threads: 1           # torch threads of the learned method, 0..256; 0 = every usable CPU
     # Camera position in the base frame x y z [m] the normals are oriented to; roughly is enough
     # (default: the simulated cell's capture pose; on the real cell, the capture pose's camera).
     viewpoint: [0.06, 0.0, 0.96]
@@ -59,8 +62,11 @@ segmentation:
 recognition:
   ros__parameters:
     arm_id: panda            # panda | fr3: every /sqpd/segmented_cloud must be in <arm_id>_link0
+    method: geometric        # geometric (superquadric fit, no training) | learned (network)
+    checkpoint: ""           # learned method's weights; "" = the ones shipped in sqpd_core/assets
+    num_threads: 1           # torch threads of the learned method, 0..256; 0 = every usable CPU
     table_z: 0.243           # table top height, base frame [m], -1.0..1.5: where objects rest
-    seed: 0                  # seed of the fit's point subsampling, 0..2147483647
+    seed: 0                  # seed of the point subsampling (fit or network input), 0..2147483647
     max_points: 65536        # largest /sqpd/segmented_cloud accepted (height x width), 1..10000000
     mesh_resolution: 8       # marker mesh: lattice segments per axis (12 n^2 triangles), 1..64
     refusal_log_period: 5.0  # one log line per kind of refusal per this period [s], 0..3600
