@@ -1,5 +1,5 @@
-"""The cell's geometry: the one owner of the table height, the workspace box, the push length and
-the nominal wrist-camera mount.
+"""The cell's geometry: the one owner of the table height, the workspace box, the push length, the
+nominal wrist-camera mount and the camera capture pose.
 
 Every other place (the simulated cell, preprocessing, the push sampler, the dynamics service, the
 benchmark, the node parameters' defaults) takes these values from :class:`CellGeometry`; nothing
@@ -69,3 +69,23 @@ DEFAULT_HAND_TO_CAMERA: tuple[tuple[float, ...], ...] = (
     (0.0, 0.0, 1.0, 0.03),
     (0.0, 0.0, 0.0, 1.0),
 )
+
+#: Arm configuration for a scene capture [rad] (panda_joint1..7). Found once by a coverage search
+#: (forward kinematics of pybullet_data's Panda URDF, the default :data:`DEFAULT_HAND_TO_CAMERA`
+#: and the NFOV_2X2BINNED intrinsics): the arm stands almost upright in the x-z plane of the
+#: base, the camera sits at about (0.06, 0.0, 0.962) m and looks 23.5 deg forward of straight
+#: down. Its coverage of the 0.512 x 0.512 m workspace of the default cell:
+#:
+#: * the four table-top corners (z = 0.243) project to u in [85, 234] px, v in [51, 236] px,
+#:   at depths 0.695-0.899 m (about 3.3 mm per pixel at the workspace centre);
+#: * the four corners of the workspace top (z = 0.435) project to u in [97, 279] px,
+#:   v in [19, 268] px, at depths >= 0.519 m (the tallest library object, a 20 cm cylinder,
+#:   reaches 0.443 m: still >= 0.51 m away);
+#: * the robot's own base shows at u < 54 px, outside the workspace.
+#:
+#: So the whole workspace volume lies inside the image (>= 19 px from every border) and beyond
+#: the 0.5 m minimum range. A straight top-down view cannot do this: it needs the camera
+#: >= 0.94 m high over the workspace centre, and pointing straight down the arm reaches only
+#: about 0.87 m. Joint 6 stays >= 0.6 rad so that the same numbers are valid on an FR3 (limit
+#: 0.5445 rad; joint 4 = -0.86 rad, limit -0.1518 rad). Recompute if the cell or mount changes.
+DEFAULT_CAPTURE_JOINTS: tuple[float, ...] = (0.0, -0.67, 0.0, -0.86, 0.0, 0.60, 0.7854)
