@@ -80,6 +80,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
+    from sqpd_core.cell import CellGeometry
     from sqpd_core.perception.paths import perception_path
     from sqpd_core.provenance import run_record, write_json_atomic
     from sim_bridge.cell.config import CameraConfig, CellConfig
@@ -91,7 +92,9 @@ def _run(args: argparse.Namespace) -> int:
     unknown = sorted(set(names) - set(PATH_NAMES))
     if unknown or not names:
         raise SystemExit(f"eval perception: unknown path(s) {unknown}; choose from {PATH_NAMES}")
-    runs = {name: _PathRun(perception_path(name, num_threads=args.threads), [],
+    table_z = CellGeometry().table_z
+    runs = {name: _PathRun(perception_path(name, table_z=table_z, seed=args.seed,
+                                           num_threads=args.threads), [],
                            {stage: [] for stage in STAGES}) for name in names}
     counts = list(range(args.objects[0], args.objects[1] + 1))
     skipped = 0

@@ -23,7 +23,6 @@ Measured on ``tests/data/push_small`` (see ``tests/unit/test_perception_geometri
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +35,9 @@ from sqpd_core.superquadrics.functions import (
     EXPONENT_MIN,
     signed_radial_distance,
 )
+
+#: Relative forward-difference step of the fit's Jacobian (scipy's default for float64) [-].
+JACOBIAN_STEP = 1.5e-8
 
 
 @dataclass(frozen=True)
@@ -123,42 +125,53 @@ def _pose(x: float, y: float, yaw: float, z: float) -> np.ndarray:
     return pose
 
 
-def _residual_function(points: np.ndarray, table_z: float, shape_class: ShapeClass | None
-                       ) -> Callable[[np.ndarray], np.ndarray]:
-    """Signed radial distances (K,) [m] of ``points`` (K, 3) as a function of the parameters.
+def _batched_residuals(points: np.ndarray, table_z: float, shape_class: ShapeClass | None,
+                       params: np.ndarray) -> np.ndarray:
+    """Signed radial distances (B, K) [m] of ``points`` (K, 3) for B parameter vectors (B, n).
 
     Free fit (``shape_class`` None): (x, y, yaw, a1, a2, a3, e1, e2). Snapped box:
     (x, y, yaw, a1, a2, a3). Snapped cylinder: (x, y, yaw, r, a3).
     """
-
-    def residuals(p: np.ndarray) -> np.ndarray:
-        if shape_class is None:
-            size, (e1, e2) = p[3:6], p[6:8]
-        elif shape_class is ShapeClass.BOX:
-            size, (e1, e2) = p[3:6], BOX_EXPONENTS
-        else:
-            size, (e1, e2) = np.array([p[3], p[3], p[4]]), CYLINDER_EXPONENTS
-        c, s = math.cos(p[2]), math.sin(p[2])
-        dx, dy = points[:, 0] - p[0], points[:, 1] - p[1]
-        body = np.column_stack([c * dx + s * dy, -s * dx + c * dy,
-                                points[:, 2] - (table_z + size[2])])
-        return np.asarray(signed_radial_distance(body, size, e1, e2), dtype=np.float64)
-
-    return residuals
+    if shape_class is None:
+        size, e1, e2 = params[:, 3:6], params[:, 6:7], params[:, 7:8]
+    elif shape_class is ShapeClass.BOX:
+        size, (e1, e2) = params[:, 3:6], BOX_EXPONENTS
+    else:
+        size, (e1, e2) = params[:, [3, 3, 4]], CYLINDER_EXPONENTS
+    c, s = np.cos(params[:, 2:3]), np.sin(params[:, 2:3])
+    dx, dy = points[None, :, 0] - params[:, 0:1], points[None, :, 1] - params[:, 1:2]
+    body = np.stack([c * dx + s * dy, -s * dx + c * dy,
+                     points[None, :, 2] - (table_z + size[:, 2:3])], axis=-1)
+    return np.asarray(signed_radial_distance(body, size[:, None, :], e1, e2), dtype=np.float64)
 
 
 def _solve(points: np.ndarray, table_z: float, shape_class: ShapeClass | None,
            start: np.ndarray, config: FitConfig) -> tuple[np.ndarray, float]:
-    """Bounded least squares from ``start``; returns the parameters and the cost (sum r^2 / 2)."""
+    """Bounded least squares from ``start``; returns the parameters and the cost (sum r^2 / 2).
+
+    The Jacobian is the forward difference of all parameters in one batched evaluation (a step
+    that would leave the bounds is taken backwards), which is what makes a fit take
+    milliseconds instead of one Python call per parameter.
+    """
     n_sizes = 2 if shape_class is ShapeClass.CYLINDER else 3
-    low = [-np.inf, -np.inf, -np.inf] + [config.min_size] * n_sizes
-    high = [np.inf, np.inf, np.inf] + [config.max_size] * n_sizes
-    if shape_class is None:
-        low += [EXPONENT_MIN] * 2
-        high += [EXPONENT_MAX] * 2
-    start = np.clip(start, np.array(low) + 1e-9, np.array(high) - 1e-9)
-    result = least_squares(_residual_function(points, table_z, shape_class), start,
-                           bounds=(low, high), x_scale="jac", max_nfev=config.max_evaluations)
+    low = np.array([-np.inf, -np.inf, -np.inf] + [config.min_size] * n_sizes
+                   + ([EXPONENT_MIN] * 2 if shape_class is None else []))
+    high = np.array([np.inf, np.inf, np.inf] + [config.max_size] * n_sizes
+                    + ([EXPONENT_MAX] * 2 if shape_class is None else []))
+    start = np.clip(start, low + 1e-9, high - 1e-9)
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        return _batched_residuals(points, table_z, shape_class, p[None])[0]
+
+    def jacobian(p: np.ndarray) -> np.ndarray:
+        step = JACOBIAN_STEP * np.maximum(np.abs(p), 1.0)
+        step = np.where(p + step > high, -step, step)
+        shifted = np.vstack([p, p + np.diag(step)])
+        values = _batched_residuals(points, table_z, shape_class, shifted)
+        return np.asarray(((values[1:] - values[0]) / step[:, None]).T)
+
+    result = least_squares(residuals, start, jac=jacobian, bounds=(low, high), x_scale="jac",
+                           max_nfev=config.max_evaluations)
     return np.asarray(result.x, dtype=np.float64), float(result.cost)
 
 

@@ -1,7 +1,8 @@
 """Perception paths: a segmenter and a recogniser behind one interface, chosen by name.
 
 ``geometric`` needs no training: locally convex clustering
-(:mod:`~sqpd_core.perception.segmentation`) and the superquadric fit resting on the table
+(:mod:`~sqpd_core.perception.segmentation`), segments that one superquadric fits badly split in
+two (:mod:`~sqpd_core.perception.splitting`), and the superquadric fit resting on the table
 (:mod:`~sqpd_core.perception.fitting`). ``learned`` is the appendix C.1 pair of networks with
 the shipped weights. The nodes and ``sqpd eval perception`` build their path here, so both run
 the same thing.
@@ -16,6 +17,7 @@ import numpy as np
 
 from sqpd_core.perception.fitting import FitConfig, FittedSuperquadric, fit_objects
 from sqpd_core.perception.segmentation import SegmentationConfig, segment_cloud
+from sqpd_core.perception.splitting import SplitConfig, join_pieces, split_merged
 
 #: (points (M, 3) [m] base frame, labels (M,), table_z [m], rng) -> the recognised objects.
 Recognizer = Callable[[np.ndarray, np.ndarray, float, np.random.Generator],
@@ -43,9 +45,13 @@ class PerceptionPath:
     description: str
 
 
-def _geometric(segmentation: SegmentationConfig, fitting: FitConfig) -> PerceptionPath:
+def _geometric(segmentation: SegmentationConfig, splitting: SplitConfig, fitting: FitConfig,
+               table_z: float, seed: int) -> PerceptionPath:
     def segment(points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
-        return segment_cloud(points, viewpoint, segmentation)
+        rng = np.random.default_rng(seed)
+        labels = join_pieces(points, segment_cloud(points, viewpoint, segmentation), table_z,
+                             fitting, splitting, rng)
+        return split_merged(points, labels, table_z, fitting, splitting, rng)
 
     def recognize(points: np.ndarray, labels: np.ndarray, table_z: float,
                   rng: np.random.Generator) -> list[FittedSuperquadric]:
@@ -55,15 +61,21 @@ def _geometric(segmentation: SegmentationConfig, fitting: FitConfig) -> Percepti
                           "locally convex clustering + superquadric fit on the table plane")
 
 
-def perception_path(name: str, *, num_threads: int | None = None) -> PerceptionPath:
-    """The path called ``name`` with its default settings (``num_threads``: torch threads of
-    the learned path, None = every usable CPU).
+def perception_path(name: str, *, table_z: float, seed: int = 0,
+                    num_threads: int | None = None) -> PerceptionPath:
+    """The path called ``name`` with its default settings.
+
+    Args:
+        name: one of :data:`PATHS`.
+        table_z: the table height the objects rest on [m] (base frame).
+        seed: seeds the segmenter's random draws, the same for every cloud.
+        num_threads: torch threads of the learned path (None = every usable CPU).
 
     Raises:
         ValueError: for an unknown name.
     """
     if name == "geometric":
-        return _geometric(SegmentationConfig(), FitConfig())
+        return _geometric(SegmentationConfig(), SplitConfig(), FitConfig(), table_z, seed)
     if name == "learned":
         raise ValueError("the learned perception path is not shipped yet")
     raise ValueError(f"unknown perception path {name!r}; choose from {PATHS}")

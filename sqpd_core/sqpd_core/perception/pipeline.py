@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from sqpd_core.cell import CellGeometry
 from sqpd_core.geometry import transform_points
@@ -31,12 +32,17 @@ class PipelineConfig:
     crop_below_table: float = 0.02  # the crop keeps points down to table_z - this [m]
     max_fit_points: int = 4096  # RANSAC runs on at most this many points of the crop (drawn)
     min_object_points: int = 10  # fewer object points than this: no objects (stray noise)
+    outlier_radius: float = 0.01  # object points need neighbours within this radius [m] ...
+    outlier_neighbours: int = 6  # ... at least this many, else they are stray returns
     num_points: int = 2048  # output size (appendix C.1)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.crop_below_table) and self.crop_below_table >= 0):
             raise ValueError(f"crop_below_table must be finite and >= 0 [m], got "
                              f"{self.crop_below_table}")
+        if not (math.isfinite(self.outlier_radius) and self.outlier_radius > 0):
+            raise ValueError(f"outlier_radius must be finite and > 0 [m], got "
+                             f"{self.outlier_radius}")
         for name in ("max_fit_points", "min_object_points", "num_points"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -102,6 +108,16 @@ def crop_mask(points: np.ndarray, config: PipelineConfig) -> np.ndarray:
             & (z >= z_lo - config.crop_below_table) & (z <= z_hi))
 
 
+def dense_mask(points: np.ndarray, radius: float, neighbours: int) -> np.ndarray:
+    """(M,) bool: the points (M, 3) [m] with at least ``neighbours`` others within ``radius``
+    [m]. Drops the stray returns a depth camera makes at depth edges (flying pixels), which the
+    resampling to ``num_points`` would otherwise multiply into spurious clusters."""
+    if not len(points):
+        return np.zeros(0, dtype=bool)
+    counts = cKDTree(points).query_ball_point(points, radius, return_length=True)
+    return np.asarray(counts > neighbours, dtype=bool)  # the count includes the point itself
+
+
 def preprocess_scene(cloud: np.ndarray, base_to_camera: np.ndarray, config: PipelineConfig,
                      rng: np.random.Generator, labels: np.ndarray | None = None) -> SceneCloud:
     """One camera frame -> exactly ``config.num_points`` object points in the base frame.
@@ -110,7 +126,8 @@ def preprocess_scene(cloud: np.ndarray, base_to_camera: np.ndarray, config: Pipe
     table plane by RANSAC on at most ``max_fit_points`` crop points drawn by ``rng`` (height prior
     ``geometry.table_z``; the prior plane where RANSAC finds none), removal of the points within
     the table's ``removal_margin`` of the plane or below it, and of any left below the workspace
-    box (a plane fitted up to ``max_height_offset`` under the prior leaves such points), then
+    box (a plane fitted up to ``max_height_offset`` under the prior leaves such points), and of
+    stray returns (:func:`dense_mask`), then
     :func:`.preprocess.resample` to ``num_points`` (a subset without replacement when there are
     more; the midpoints of random nearest-neighbour pairs added when there are fewer).
 
@@ -141,6 +158,7 @@ def preprocess_scene(cloud: np.ndarray, base_to_camera: np.ndarray, config: Pipe
     on_table = heights <= config.table.removal_margin
     table = TableFit(plane=plane.plane, inliers=on_table, used_prior=plane.used_prior)
     kept = ~on_table & (crop[:, 2] >= table_z)
+    kept[kept] = dense_mask(crop[kept], config.outlier_radius, config.outlier_neighbours)
     objects = crop[kept]
     if len(objects) < config.min_object_points:
         reason = (f"no objects: {len(objects)} points above the table in the workspace "

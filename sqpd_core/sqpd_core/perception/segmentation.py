@@ -4,6 +4,9 @@ Locally convex connected patches: two objects that touch meet at a *concave* cre
 the lower one runs into the side of the taller one, or a depth step), while the visible surface of
 one convex object (box, cylinder, seen from any side) has only convex or flat connections.
 
+0. One point per ``voxel_size`` voxel is segmented; the other points of its voxel copy its
+   label (the 2048-point scene cloud of a small object is mostly midpoints of its few camera
+   points, near-copies whose PCA normals would be noise).
 1. Normals by PCA of the ``normal_neighbours`` nearest points, oriented towards the camera
    (``viewpoint``: every visible surface faces it).
 2. A radius graph on the points with heights scaled by ``z_scale`` (the side faces of an object,
@@ -68,9 +71,10 @@ class SegmentationConfig:
     crease_angle: float = math.radians(30.0)  # normals further apart need a strictly convex edge
     min_cluster_points: int = 15  # smaller components join a neighbour or are noise
     attach_radius: float = 0.015  # small components join a large one this close (scaled) [m]
+    voxel_size: float = 0.002  # one point per voxel is segmented, the rest copy its label [m]
 
     def __post_init__(self) -> None:
-        for name in ("cluster_radius", "concave_tolerance", "attach_radius"):
+        for name in ("cluster_radius", "concave_tolerance", "attach_radius", "voxel_size"):
             value = getattr(self, name)
             if not (value > 0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be finite and > 0 [m], got {value}")
@@ -131,6 +135,16 @@ def segment_cloud(points: np.ndarray, viewpoint: np.ndarray, config: Segmentatio
         raise ValueError(f"viewpoint: expected 3 finite numbers [m], got {viewpoint}")
     if not len(points):
         return np.zeros(0, dtype=np.uint32)
+    # A cloud resampled up from few points holds near-copies (midpoints), whose normals would be
+    # noise; one representative per voxel is segmented and its voxel's points copy its label.
+    _, representative, voxel_of = np.unique(np.floor(points / config.voxel_size), axis=0,
+                                            return_index=True, return_inverse=True)
+    return _segment_unique(points[representative], viewpoint, config)[voxel_of.reshape(-1)]
+
+
+def _segment_unique(points: np.ndarray, viewpoint: np.ndarray, config: SegmentationConfig
+                    ) -> np.ndarray:
+    """Steps 1-4 of the module docstring on (M, 3) float64 points [m] without near-copies."""
     normals = estimate_normals(points, config.normal_neighbours, viewpoint)
     scaled = points * [1.0, 1.0, config.z_scale]
     pairs = cKDTree(scaled).query_pairs(config.cluster_radius, output_type="ndarray")
