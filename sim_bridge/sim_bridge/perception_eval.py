@@ -21,9 +21,15 @@ import argparse
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from sim_bridge.cell.world import SimWorld
+    from sqpd_core.perception.evaluation import SceneScore, TrueObject
+    from sqpd_core.perception.fitting import FittedSuperquadric
+    from sqpd_core.perception.paths import PerceptionPath
 
 PATH_NAMES = ("geometric", "learned")
 STAGES = ("preprocess", "segmentation", "recognition")
@@ -70,8 +76,8 @@ def register(which: argparse._SubParsersAction) -> None:
 class _PathRun:
     """One path's per-scene scores and stage times [s]."""
 
-    path: Any  # sqpd_core.perception.paths.PerceptionPath
-    scores: list
+    path: PerceptionPath
+    scores: list[SceneScore]
     times: dict[str, list[float]]
 
 
@@ -80,11 +86,11 @@ def _run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
+    from sim_bridge.cell.config import CameraConfig, CellConfig
+    from sim_bridge.cell.world import SimWorld
     from sqpd_core.cell import CellGeometry
     from sqpd_core.perception.paths import perception_path
     from sqpd_core.provenance import run_record, write_json_atomic
-    from sim_bridge.cell.config import CameraConfig, CellConfig
-    from sim_bridge.cell.world import SimWorld
 
     if args.scenes < 1:
         raise SystemExit("eval perception: --scenes must be >= 1")
@@ -130,10 +136,10 @@ class _Capture:
     cloud: np.ndarray  # (H, W, 3) float32 [m], depth_camera_link, NaN = no return
     labels: np.ndarray  # (H, W) uint32 true labels per pixel (i + 1 = object i)
     camera_pose: np.ndarray  # (4, 4) float64, base frame
-    truth: list  # list[TrueObject], in world object order
+    truth: list[TrueObject]  # in world object order
 
 
-def _capture(world, rng: np.random.Generator) -> _Capture:
+def _capture(world: SimWorld, rng: np.random.Generator) -> _Capture:
     from sqpd_core.perception.evaluation import TrueObject
 
     frame = world.render_camera(world.wrist_camera_pose(), rng)
@@ -147,7 +153,7 @@ class _Result:
     points: np.ndarray  # (2048, 3) float32 [m], base frame
     true_labels: np.ndarray  # (2048,) uint32
     labels: np.ndarray  # (2048,) uint32, predicted
-    fits: list  # list[FittedSuperquadric]
+    fits: list[FittedSuperquadric]
 
 
 def _perceive(run: _PathRun, capture: _Capture, rng: np.random.Generator) -> _Result:
@@ -204,9 +210,9 @@ def _table(report: dict[str, Any], names: list[str]) -> str:
 
 def _plot_scene(path: Path, capture: _Capture, result: _Result, title: str) -> None:
     """Top view: true labels | predicted labels with the fitted footprints over the true ones."""
-    from sqpd_core.perception.evaluation import sample_object_surface
-
     import matplotlib
+
+    from sqpd_core.perception.evaluation import sample_object_surface
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -234,7 +240,7 @@ def _plot_scene(path: Path, capture: _Capture, result: _Result, title: str) -> N
     plt.close(fig)
 
 
-def _footprint(fit) -> np.ndarray:
+def _footprint(fit: FittedSuperquadric) -> np.ndarray:
     """(65, 2) float64 xy outline of a fitted upright superquadric's footprint [m]."""
     angle = np.linspace(0.0, 2 * np.pi, 65)
     c, s = np.cos(angle), np.sin(angle)

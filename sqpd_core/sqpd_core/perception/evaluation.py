@@ -41,7 +41,7 @@ from sqpd_core.superquadrics.symmetry import shape_symmetry, symmetric_rotation_
 class ScoreConfig:
     """How a scene's recognition is matched and measured."""
 
-    match_radius: float = 0.05  # a fit further than this (xy) from every true object is spurious [m]
+    match_radius: float = 0.05  # a fit further (xy) from every true object is spurious [m]
     surface_points: int = 1000  # points per surface in the Chamfer distance
 
     def __post_init__(self) -> None:

@@ -132,6 +132,8 @@ def _batched_residuals(points: np.ndarray, table_z: float, shape_class: ShapeCla
     Free fit (``shape_class`` None): (x, y, yaw, a1, a2, a3, e1, e2). Snapped box:
     (x, y, yaw, a1, a2, a3). Snapped cylinder: (x, y, yaw, r, a3).
     """
+    e1: np.ndarray | float
+    e2: np.ndarray | float
     if shape_class is None:
         size, e1, e2 = params[:, 3:6], params[:, 6:7], params[:, 7:8]
     elif shape_class is ShapeClass.BOX:

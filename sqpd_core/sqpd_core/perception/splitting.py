@@ -123,7 +123,8 @@ def join_pieces(points: np.ndarray, labels: np.ndarray, table_z: float, fit: Fit
 
     Segments under ``min_points`` points first join their nearest neighbour within
     ``join_gap`` or become 0. Pairs closer than ``join_gap`` in xy are tried nearest first; a
-    joined pair takes part in later tries as one segment. Arguments and result as for :func:`split_merged`.
+    joined pair takes part in later tries as one segment. Arguments and result as for
+    :func:`split_merged`.
     """
     points = np.asarray(points, dtype=np.float64)
     labels = _absorb_small(points, np.asarray(labels, dtype=np.uint32), config)
