@@ -18,6 +18,9 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>sqpd_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
 
   <!-- Not resolvable by rosdep (pip only): the project's own Python packages sqpd_core and
        sim_bridge (pip install -e of the repository's sqpd_core/ and sim_bridge/), and what they

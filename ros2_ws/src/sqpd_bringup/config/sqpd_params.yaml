@@ -13,6 +13,9 @@ dynamics_server:
     table_z: 0.243           # table top height, base frame [m], -1.0..1.5; measure it on the cell
     max_objects: 16          # largest scene accepted per request (N), 1..64
     max_action_rows: 20000   # largest K*H accepted per request, 1..1000000
+    max_work: 30000          # compute budget: largest K*H*N (object-steps) per request, 1..1e8; above: refused
+    slice_work: 4000         # object-steps per compute slice, 1..1e8; requests take turns slice by slice
+    max_pending: 16          # most requests queued or computing, 1..1024; more are refused as busy
 
 sim_bridge:
   ros__parameters:
@@ -22,6 +25,7 @@ sim_bridge:
     seed: 0                  # seed of the initial scene, 0..2147483647
     tick_rate: 60.0          # physics ticks per second [Hz], must divide the 240 Hz physics rate
     camera_rate: 5.0         # /points2, camera_info, /sim/object_poses [Hz], 0.1..30, <= tick_rate
+    real_time_factor: 1.0    # sim seconds per wall second the tick timer aims at, 0..100; 0 = flat out
     point_noise: true        # add the 1 mm point noise (appendix C.1) to /points2
     # Pose of depth_camera_link (optical frame) in the hand frame: x y z [m], qx qy qz qw
     # (unit quaternion). The simulated wrist mount; on the real cell the hand-eye calibration.
@@ -70,3 +74,25 @@ recognition:
     max_points: 65536        # largest /sqpd/segmented_cloud accepted (height x width), 1..10000000
     mesh_resolution: 8       # marker mesh: lattice segments per axis (12 n^2 triangles), 1..64
     refusal_log_period: 5.0  # one log line per kind of refusal per this period [s], 0..3600
+
+mpc_planner:
+  ros__parameters:
+    arm_id: panda            # panda | fr3: /sqpd/objects in <arm_id>_link0; the grasp IK's arm
+    planner: model           # model: MPC over /sqpd/predict_push | random: a random collision-free push
+    max_samples: 2000        # largest num_samples a RunTask goal may ask for, 1..100000
+    num_samples: 100         # sequences per MPC step of a goal that says 0 (appendix D.3), <= max_samples
+    max_steps_limit: 100     # largest max_steps a goal may ask for, 1..10000
+    max_steps: 10            # pushes of a goal that says 0 (appendix D.3), <= max_steps_limit
+    max_horizon: 5           # largest horizon a goal may ask for, 1..20
+    seed: 0                  # MPC draws: goal i of the node's life uses default_rng([seed, i])
+    table_z: 0.243           # table top height, base frame [m], -1.0..1.5
+    perception_timeout: 30.0  # longest wait for a fresh /sqpd/objects [s, wall], 0.1..3600
+    observation_delay: 0.2   # an observation counts when stamped this long after a push [s, node clock]
+    prediction_timeout: 30.0  # a PredictPush request unanswered this long is sent again [s, wall]
+    server_timeout: 30.0     # longest wait for a service / action server to appear [s, wall]
+    execution_timeout: 300.0  # longest wait for a push or grasp result [s, wall], 1..36000
+    prediction_attempts: 3   # PredictPush requests before a run fails (dynamics_unavailable), 1..100
+    perception_retries: 3    # observations in a row with another object count before a run fails
+    max_execution_failures: 3  # failed pushes in a row before a run fails (execution_failed), 1..100
+    execute_grasp: true      # grasping: execute the found grasp on /sqpd/execute_grasp
+    grasp_force: 20.0        # grasp force [N], 0.1..140

@@ -13,6 +13,16 @@ never read it).
 The physics is stepped by a timer, a fixed number of steps per tick: never a free-running thread.
 Everything runs on one single-threaded executor, so no callback races another: a gripper goal's
 execute callback is a coroutine that waits (without a thread) until the physics timer ends it.
+
+Time: the bridge is the cell's clock. Every tick it publishes its simulated time (steps x time
+step since the world was created; a scene reset steps the settling, so it only moves forward) on
+``/clock`` (rosgraph_msgs/Clock), before the tick's other messages. The tick timer runs on the
+steady (wall) clock, ``real_time_factor`` simulated seconds per wall second (1 = real time, the
+default; 0 = as fast as the CPU allows), never on the ROS clock, which with ``use_sim_time``
+would wait for the bridge's own /clock. With ``use_sim_time: true`` (rclpy's built-in parameter,
+which every node of the graph then gets) every stamp the bridge publishes is that simulated time,
+exactly the /clock value of its tick; with the default ``false`` the stamps are the node clock's
+(system time), as the real drivers stamp.
 """
 
 from __future__ import annotations
@@ -24,9 +34,12 @@ import numpy as np
 from geometry_msgs.msg import PoseArray
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
@@ -90,6 +103,9 @@ class SimBridge(Node):
         if camera_rate > tick_rate:
             raise ParameterError(self, "camera_rate", camera_rate,
                                  f"at most tick_rate ({tick_rate} Hz)")
+        real_time_factor = param("real_time_factor", 1.0, "simulated seconds per wall second the "
+                                 "tick timer aims at (a steady-clock timer); 0 = as fast as the "
+                                 "CPU allows [-]", bounds=(0.0, 100.0))
         self._noise = param("point_noise", True, "add the 1 mm point noise of appendix C.1 to "
                             "/points2")
         mount = param("hand_to_camera", _pose7(CameraConfig().hand_to_camera_matrix),
@@ -107,6 +123,8 @@ class SimBridge(Node):
                                  f"{self._object_set} objects for which seed {seed} gives an "
                                  "acceptable scene (random_drop found none)")
 
+        self._sim_stamps = bool(self.get_parameter("use_sim_time").value)
+        self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
         self._joint_pub = self.create_publisher(JointState, "/joint_states", 10)
         self._cloud_pub = self.create_publisher(PointCloud2, "/points2", SENSOR_QOS)
         self._info_pub = self.create_publisher(CameraInfo, "/depth/camera_info", SENSOR_QOS)
@@ -117,10 +135,14 @@ class SimBridge(Node):
         self._gripper = ActionServer(self, MoveGripper, "/sim/gripper/move", self._on_gripper,
                                      goal_callback=self._on_gripper_goal,
                                      cancel_callback=lambda _: CancelResponse.ACCEPT)
-        self.create_timer(1.0 / tick_rate, self._on_tick)
+        period = 0.0 if real_time_factor == 0.0 else 1.0 / (tick_rate * real_time_factor)
+        self.create_timer(period, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        pace = ("as fast as the CPU allows" if real_time_factor == 0.0
+                else f"every {1e3 * period:.1f} ms of wall time")
         self.get_logger().info(
             f"sim_bridge up: {num_objects} {self._object_set} objects (seed {seed}), "
-            f"{self._steps_per_tick} physics steps per {1e3 / tick_rate:.1f} ms tick")
+            f"{self._steps_per_tick} physics steps per tick of {1e3 / tick_rate:.1f} ms sim time, "
+            f"{pace}; stamps from {'sim time' if self._sim_stamps else 'the system clock'}")
 
     def destroy_node(self) -> None:
         """Abort a running gripper goal (its client sees ABORTED), then destroy the node."""
@@ -139,7 +161,9 @@ class SimBridge(Node):
             self._world.step()
         if goal is not None:
             self._follow_gripper(goal)
-        header = Header(stamp=self.get_clock().now().to_msg())
+        sim_now = Time(nanoseconds=round(self._world.sim_time * 1e9)).to_msg()
+        self._clock_pub.publish(ClockMsg(clock=sim_now))
+        header = Header(stamp=sim_now if self._sim_stamps else self.get_clock().now().to_msg())
         self._joint_pub.publish(JointState(
             header=header, name=list(robot.joint_names),
             position=robot.joint_positions().tolist(),

@@ -1,0 +1,494 @@
+"""mpc_planner: runs one manipulation task closed-loop, action server ``/sqpd/run_task``.
+
+Thin adapter around sqpd_core.planning (sampling MPC of appendix D.3 / E.4). A RunTask goal is
+checked (:func:`sqpd_ros.task_goal.parse_goal`); a malformed one is accepted and aborted at once
+with reason ``invalid_goal`` and the why in ``message`` (a ROS 2 goal rejection carries no
+reason). Then, up to ``max_steps`` pushes:
+
+1. wait for a fresh ``/sqpd/objects``: stamped after the goal started, or ``observation_delay``
+   after the last push ended (node clock: sim time under ``use_sim_time``); none within
+   ``perception_timeout`` -> ``perception_timeout``. Objects are put in tracked order
+   (:mod:`sqpd_ros.task_goal`); an observation with another object count is skipped, more than
+   ``perception_retries`` in a row -> ``object_count_changed``; an object centre outside the
+   workspace -> ``object_left_workspace``;
+2. ``task_done`` on the observed state -> ``done`` (grasping: then the grasp of
+   :class:`~sqpd_core.planning.grasp.GraspPlanner` is executed on ``/sqpd/execute_grasp``,
+   ``grasp_failed`` if it fails); after ``max_steps`` pushes -> ``max_steps`` (a failure);
+3. one MPC step, :func:`sqpd_core.planning.mpc.plan_push`. ``planner: model`` predicts with the
+   dynamics service through :class:`~sqpd_ros.service_dynamics.ServiceDynamics` (all K
+   candidates of a horizon-1 step in one PredictPush request; ``dynamics_unavailable`` when it
+   does not answer after its retries); ``planner: random`` takes one uniformly drawn
+   collision-free candidate (the D.1 draw of plan_push with one sequence and the no-motion
+   model, no dynamics). No collision-free push, or every sampled sequence predicted to leave
+   the workspace -> ``no_valid_push``;
+4. the chosen push on ``/sqpd/execute_push``; a failed push counts as a step and the loop goes
+   on from a fresh observation, ``max_execution_failures`` failures in a row ->
+   ``execution_failed``;
+5. feedback: the step, the chosen push and its cost, the observed objects and the predicted ones
+   after the push (Superquadric.id = tracked index), the wall times of the step's parts.
+
+A cancel is honoured between steps and while waiting (for an observation, a push: the push goal
+is canceled too) -> ``canceled``. One goal at a time: a goal while another runs -> ``busy``.
+Timeouts bound compute and transport, so they are steady-clock (wall) seconds; "fresh" is
+judged on stamps, in the node clock's time.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Point
+from rclpy.action import ActionClient, ActionServer, CancelResponse
+from rclpy.action.server import ServerGoalHandle
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from sqpd_core.cell import CellGeometry
+from sqpd_core.dynamics.features import shape_class_from_exponents
+from sqpd_core.dynamics.interface import ObjectSet
+from sqpd_core.dynamics.registry import create_backend
+from sqpd_core.geometry import pose_from_pos_quat, pose_to_pos_quat
+from sqpd_core.kinematics import ARM_IDS, arm_model
+from sqpd_core.planning.costs import GRASP_TASKS, Task, objects_on_table, task_done
+from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
+from sqpd_core.planning.gripper import Scene
+from sqpd_core.planning.mpc import MPCConfig, MPCResult, plan_push
+from sqpd_interfaces.action import ExecuteGrasp, ExecutePush, RunTask
+from sqpd_interfaces.msg import Push, Superquadric, SuperquadricArray
+from sqpd_interfaces.srv import PredictPush
+from sqpd_ros.client import call_service
+from sqpd_ros.conversions import pose_msg, superquadric_arrays
+from sqpd_ros.refusal_log import RefusalLog
+from sqpd_ros.runner import ParameterError, declare, run_node
+from sqpd_ros.service_dynamics import DynamicsUnavailableError, ServiceDynamics, scene_messages
+from sqpd_ros.task_goal import GoalError, GoalLimits, GoalSpec, associate, build_task, parse_goal
+
+PLANNERS = ("model", "random")
+#: /sqpd/objects: reliable, as recognition publishes; a few kept, the planner picks by stamp.
+OBJECTS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: Range of the table_z parameter [m] (as the other nodes').
+TABLE_Z_BOUNDS = (-1.0, 1.5)
+#: Opening added to the grasped extent before closing, capped at the hand's opening [m].
+GRASP_CLEARANCE = 0.02
+
+
+class _Yield:
+    """Awaiting it hands control back to the executor once (one spin of the node)."""
+
+    def __await__(self):
+        yield
+
+
+class _RunEnded(Exception):  # noqa: N818 (control flow, not an error)
+    """Ends a run: ``reason`` (RunTask.Result.reason) and ``message``."""
+
+    def __init__(self, reason: str, message: str = "") -> None:
+        super().__init__(message)
+        self.reason = reason
+        self.message = message
+
+
+class _TimedGraspPlanner(GraspPlanner):
+    """A GraspPlanner that adds the wall time of its checks to ``elapsed_s``."""
+
+    elapsed_s = 0.0
+
+    def best_grasps(self, scene, target):
+        t0 = time.perf_counter()
+        try:
+            return super().best_grasps(scene, target)
+        finally:
+            self.elapsed_s += time.perf_counter() - t0
+
+
+@dataclass
+class _Tracked:
+    """The run's state between steps: the task, the expected object count and positions."""
+
+    task: Task
+    count: int
+    reference_xy: np.ndarray  # (N, 2) float64 where the tracked objects are expected [m]
+
+
+class MPCPlanner(Node):
+    """Serves /sqpd/run_task (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("mpc_planner")
+        param = partial(declare, self)
+        arm_id = param("arm_id", "panda", "Franka arm: objects in <arm_id>_link0, grasp IK",
+                       choices=ARM_IDS)
+        self._planner = param("planner", "model", "model: MPC over /sqpd/predict_push; random: "
+                              "one uniformly drawn collision-free push, no dynamics",
+                              choices=PLANNERS)
+        max_samples = param("max_samples", 2000, "largest num_samples a goal may ask for",
+                            bounds=(1, 100000))
+        samples = param("num_samples", 100, "action sequences per MPC step of a goal that "
+                        "says 0 (appendix D.3: 100)", bounds=(1, 100000),
+                        constraints="at most max_samples")
+        max_steps = param("max_steps_limit", 100, "largest max_steps a goal may ask for",
+                          bounds=(1, 10000))
+        steps = param("max_steps", 10, "pushes of a goal that says 0 (appendix D.3: 10)",
+                      bounds=(1, 10000), constraints="at most max_steps_limit")
+        horizon = param("max_horizon", 5, "largest horizon a goal may ask for", bounds=(1, 20))
+        self._limits = _limits(self, steps, max_steps, samples, max_samples, horizon)
+        self._seed = param("seed", 0, "seed of the MPC draws; goal i of the node's life draws "
+                           "from default_rng([seed, i])", bounds=(0, 2**31 - 1))
+        self._cell = CellGeometry(table_z=param(
+            "table_z", CellGeometry.table_z, "table top height in the base frame [m]; measure "
+            "it on the real cell", bounds=TABLE_Z_BOUNDS))
+        self._timeouts = {name: param(name, default, text, bounds=bounds) for name, default,
+                          text, bounds in _TIMEOUTS}
+        attempts = param("prediction_attempts", 3, "PredictPush requests sent before a run "
+                         "fails with dynamics_unavailable", bounds=(1, 100))
+        self._retries = param("perception_retries", 3, "observations in a row with another "
+                              "object count than the first before a run fails", bounds=(0, 100))
+        self._max_failures = param("max_execution_failures", 3, "failed pushes in a row before "
+                                   "a run fails", bounds=(1, 100))
+        self._execute_grasp = param("execute_grasp", True, "grasping tasks: execute the found "
+                                    "grasp on /sqpd/execute_grasp (false: a valid grasp ends "
+                                    "the run, the paper's criterion)")
+        self._grasp_force = param("grasp_force", 20.0, "grasp force of /sqpd/execute_grasp [N]",
+                                  bounds=(0.1, 140.0))
+        self._frame = arm_model(arm_id).base_frame
+        self._grasp_config = GraspConfig(arm_id=arm_id)
+        self._grasp_planner: _TimedGraspPlanner | None = None
+        self._objects: deque[SuperquadricArray] = deque(maxlen=OBJECTS_QOS.depth)
+        self._refusals = RefusalLog(self.get_logger(), 5.0)
+        self._goals = 0
+        self._active = False
+        self.create_subscription(SuperquadricArray, "/sqpd/objects", self._on_objects,
+                                 OBJECTS_QOS)
+        self._push = ActionClient(self, ExecutePush, "/sqpd/execute_push")
+        self._grasp = ActionClient(self, ExecuteGrasp, "/sqpd/execute_grasp")
+        self._dynamics = (_DynamicsClient(self, self._timeouts["prediction_timeout"], attempts,
+                                          self._timeouts["server_timeout"])
+                          if self._planner == "model" else None)
+        self._static = create_backend("static")
+        self._server = ActionServer(self, RunTask, "/sqpd/run_task", self._on_execute,
+                                    cancel_callback=lambda _: CancelResponse.ACCEPT)
+        self.get_logger().info(f"serving /sqpd/run_task, planner '{self._planner}', objects in "
+                               f"{self._frame}")
+
+    def destroy_node(self) -> None:
+        self._server.destroy()
+        if self._dynamics is not None:
+            self._dynamics.destroy()
+        super().destroy_node()
+
+    # ---------------------------------------------------------------- inputs
+    def _on_objects(self, msg: SuperquadricArray) -> None:
+        if msg.header.frame_id != self._frame:
+            self._refusals.log("frame", f"ignored /sqpd/objects in frame "
+                               f"{msg.header.frame_id!r}, expected {self._frame!r}")
+            return
+        self._objects.append(msg)
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    async def _until(self, handle: ServerGoalHandle, ready, timeout: float) -> bool:
+        """Spin until ``ready()`` (True) or ``timeout`` wall seconds (False); a cancel request
+        of the run ends it (:class:`_RunEnded` ``canceled``)."""
+        deadline = time.monotonic() + timeout
+        while not ready():
+            if handle.is_cancel_requested:
+                raise _RunEnded("canceled", "canceled by the client")
+            if time.monotonic() > deadline:
+                return False
+            await _Yield()
+        return True
+
+    # ---------------------------------------------------------------- the run
+    async def _on_execute(self, handle: ServerGoalHandle) -> RunTask.Result:
+        if self._active:
+            return self._finish(handle, _RunEnded("busy", "another goal is running"), 0, [])
+        self._active = True
+        self._goals += 1
+        try:
+            return await self._run(handle, np.random.default_rng([self._seed, self._goals - 1]))
+        finally:
+            self._active = False
+
+    async def _run(self, handle: ServerGoalHandle, rng: np.random.Generator) -> RunTask.Result:
+        steps, observed = 0, []
+        try:
+            spec = parse_goal(handle.request, self._limits, self._cell)
+        except GoalError as err:
+            return self._finish(handle, _RunEnded("invalid_goal", str(err)), 0, [])
+        if spec.kind in GRASP_TASKS and self._grasp_planner is None:
+            self._grasp_planner = _TimedGraspPlanner(self._grasp_config)
+        after = self._now_ns()
+        tracked: _Tracked | None = None
+        failures = 0
+        try:
+            while True:
+                t0 = time.perf_counter()
+                msg = await self._observe(handle, after, tracked)
+                objects, tracked, observed = self._tracked_scene(spec, msg, tracked)
+                perception_ms = 1e3 * (time.perf_counter() - t0)
+                if await self._done(handle, tracked.task, objects):
+                    return self._finish(handle, None, steps, observed)
+                if steps >= spec.max_steps:
+                    raise _RunEnded("max_steps", f"not done after {steps} pushes")
+                times = {"perception_ms": perception_ms}
+                plan = self._plan(spec, tracked.task, objects, rng, times)
+                tracked.reference_xy = plan.predicted[0, :, :2, 3].copy()
+                ok, message = await self._execute_push(handle, plan, times)
+                if not ok:  # the scene may not have moved as predicted
+                    tracked.reference_xy = objects.poses[:, :2, 3].copy()
+                steps += 1
+                self._feedback(handle, steps - 1, plan, objects, observed, times)
+                failures = 0 if ok else failures + 1
+                if failures >= self._max_failures:
+                    raise _RunEnded("execution_failed", f"{failures} failed pushes in a row, "
+                                    f"the last: {message}")
+                after = self._now_ns() + round(1e9 * self._timeouts["observation_delay"])
+        except _RunEnded as stop:
+            return self._finish(handle, stop, steps, observed)
+
+    async def _observe(self, handle: ServerGoalHandle, after: int,
+                       tracked: _Tracked | None) -> SuperquadricArray:
+        """The first /sqpd/objects stamped after ``after`` [ns] with the tracked object count."""
+        timeout = self._timeouts["perception_timeout"]
+        for _ in range(self._retries + 1):
+            if not await self._until(handle, partial(self._has_fresh, after), timeout):
+                raise _RunEnded("perception_timeout", f"no /sqpd/objects stamped after "
+                                f"{after / 1e9:.3f} s within {timeout} s")
+            msg = self._fresh(after)
+            if not msg.objects:
+                raise _RunEnded("no_objects", "recognition sees no objects")
+            if tracked is None or len(msg.objects) == tracked.count:
+                return msg
+            count = tracked.count
+            after = _stamp_ns(msg)
+        raise _RunEnded("object_count_changed", f"{len(msg.objects)} objects observed "
+                        f"{self._retries + 1} times in a row, {count} at the start (an object "
+                        "fell off, or segmentation merged or split objects)")
+
+    def _fresh(self, after: int) -> SuperquadricArray:
+        """The first kept /sqpd/objects stamped after ``after`` [ns] (see :meth:`_has_fresh`)."""
+        return next(m for m in self._objects if _stamp_ns(m) > after)
+
+    def _has_fresh(self, after: int) -> bool:
+        return any(_stamp_ns(m) > after for m in self._objects)
+
+    def _tracked_scene(self, spec: GoalSpec, msg: SuperquadricArray, tracked: _Tracked | None
+                       ) -> tuple[ObjectSet, _Tracked, list[Superquadric]]:
+        """The observation in tracked order, the (new) tracking state and the objects as
+        messages (id = tracked index)."""
+        a = superquadric_arrays(msg.objects)
+        if tracked is None:
+            try:
+                task, order = build_task(spec, a["ids"], a["sizes"], a["e2"])
+            except GoalError as err:
+                raise _RunEnded("invalid_goal", str(err)) from None
+            tracked = _Tracked(task, len(order), a["positions"][order, :2])
+        else:
+            order = associate(a["positions"][:, :2], tracked.reference_xy)
+        poses = pose_from_pos_quat(a["positions"][order], a["quaternions"][order])
+        objects = ObjectSet(poses, a["sizes"][order], a["e1"][order], a["e2"][order],
+                            self._cell.table_z)
+        if not objects_on_table(objects.poses, objects.table_z, self._cell):
+            raise _RunEnded("object_left_workspace", "an observed object centre is outside "
+                            "the workspace or below the table")
+        tracked.reference_xy = objects.poses[:, :2, 3].copy()
+        return objects, tracked, scene_messages(objects)
+
+    def _plan(self, spec: GoalSpec, task: Task, objects: ObjectSet, rng: np.random.Generator,
+              times: dict[str, float]) -> MPCResult:
+        """One MPC step (see the module docstring); fills ``times``."""
+        shape_class = shape_class_from_exponents(objects.e1, objects.e2)
+        grasp = self._grasp_planner
+        grasp_s = grasp.elapsed_s if grasp is not None else 0.0
+        t0 = time.perf_counter()
+        if self._dynamics is None:
+            model, config = self._static, MPCConfig(num_sequences=1, horizon=1, cell=self._cell)
+        else:
+            model = ServiceDynamics(self._dynamics.call, objects)
+            config = MPCConfig(num_sequences=spec.num_samples, horizon=spec.horizon,
+                               cell=self._cell)
+        try:
+            plan = plan_push(model, objects, shape_class, task, config, rng,
+                             grasp if task.kind in GRASP_TASKS else None)
+        except DynamicsUnavailableError as err:
+            raise _RunEnded("dynamics_unavailable", str(err)) from None
+        plan_s = time.perf_counter() - t0
+        prediction_s = model.elapsed_s if isinstance(model, ServiceDynamics) else 0.0
+        grasp_s = (grasp.elapsed_s - grasp_s) if grasp is not None else 0.0
+        times.update(plan_ms=1e3 * plan_s, prediction_ms=1e3 * prediction_s,
+                     grasp_ms=1e3 * grasp_s, collision_ms=1e3 * (plan_s - prediction_s - grasp_s))
+        if plan is None:
+            raise _RunEnded("no_valid_push", "no push candidate is collision-free")
+        if not np.isfinite(plan.cost):
+            raise _RunEnded("no_valid_push", f"every one of the {len(plan.costs)} sampled "
+                            "sequences is predicted to move an object out of the workspace")
+        return plan
+
+    async def _done(self, handle: ServerGoalHandle, task: Task, objects: ObjectSet) -> bool:
+        """Whether the task is done on the observed state; grasping: then the grasp runs."""
+        scene = Scene(objects.poses[None], objects.sizes, objects.e1, objects.e2,
+                      objects.table_z)
+        if not task_done(task, objects.poses, scene, self._cell, self._grasp_planner):
+            return False
+        if task.kind in GRASP_TASKS and self._execute_grasp:
+            choice = self._grasp_planner.best_grasps(scene, task.target)[0]
+            assert choice is not None  # task_done just found it
+            width = min(choice.opening + GRASP_CLEARANCE,
+                        self._grasp_config.collision.gripper.max_width)
+            position, quaternion = pose_to_pos_quat(choice.hand)
+            goal = ExecuteGrasp.Goal(hand=pose_msg(position, quaternion), width=width,
+                                     force=self._grasp_force,
+                                     approach_distance=self._grasp_config.approach_distance)
+            ok, message = await self._action(handle, self._grasp, goal, "/sqpd/execute_grasp")
+            if not ok:
+                raise _RunEnded("grasp_failed", message)
+        return True
+
+    async def _execute_push(self, handle: ServerGoalHandle, plan: MPCResult,
+                            times: dict[str, float]) -> tuple[bool, str]:
+        """Run the chosen push on /sqpd/execute_push: (success, message); fills ``times``."""
+        push = Push(start=Point(x=float(plan.start[0]), y=float(plan.start[1]),
+                                z=float(plan.start[2])),
+                    yaw=float(plan.yaw), distance=self._cell.push_distance)
+        t0 = time.perf_counter()
+        try:
+            return await self._action(handle, self._push, ExecutePush.Goal(push=push),
+                                      "/sqpd/execute_push")
+        finally:
+            times["execution_ms"] = 1e3 * (time.perf_counter() - t0)
+
+    async def _action(self, handle: ServerGoalHandle, client: ActionClient, goal,
+                      name: str) -> tuple[bool, str]:
+        """Send ``goal`` and wait for its result: (success, message). A cancel of the run
+        cancels the goal first; an absent server or no result in time ends the run."""
+        t = self._timeouts
+        if not await self._until(handle, client.server_is_ready, t["server_timeout"]):
+            raise _RunEnded("execution_failed", f"{name} is not available after "
+                            f"{t['server_timeout']} s")
+        sent = client.send_goal_async(goal)
+        if not await self._until(handle, sent.done, t["server_timeout"]):
+            raise _RunEnded("execution_failed", f"{name} did not answer the goal")
+        child = sent.result()
+        if not child.accepted:
+            return False, f"{name} rejected the goal"
+        result = child.get_result_async()
+        try:
+            finished = await self._until(handle, result.done, t["execution_timeout"])
+        except _RunEnded:
+            child.cancel_goal_async()
+            await self._until(_NeverCanceled(), result.done, t["server_timeout"])
+            raise
+        if not finished:
+            child.cancel_goal_async()
+            raise _RunEnded("execution_failed", f"{name} gave no result within "
+                            f"{t['execution_timeout']} s")
+        answer = result.result().result
+        return bool(answer.success), str(answer.message)
+
+    def _feedback(self, handle: ServerGoalHandle, step: int, plan: MPCResult,
+                  objects: ObjectSet, observed: list[Superquadric],
+                  times: dict[str, float]) -> None:
+        predicted = ObjectSet(plan.predicted[0], objects.sizes, objects.e1, objects.e2,
+                              objects.table_z)
+        push = Push(start=Point(x=float(plan.start[0]), y=float(plan.start[1]),
+                                z=float(plan.start[2])),
+                    yaw=float(plan.yaw), distance=self._cell.push_distance)
+        handle.publish_feedback(RunTask.Feedback(
+            step=step, best_cost=float(plan.cost), chosen_push=push,
+            predicted_objects=scene_messages(predicted), observed_objects=observed, **times))
+
+    def _finish(self, handle: ServerGoalHandle, stop: _RunEnded | None, steps: int,
+                final: list[Superquadric]) -> RunTask.Result:
+        """End the goal: succeeded (``stop`` None: done), canceled or aborted."""
+        reason, message = ("done", "") if stop is None else (stop.reason, stop.message)
+        if stop is None:
+            handle.succeed()
+        elif reason == "canceled":
+            handle.canceled()
+        else:
+            handle.abort()
+        self.get_logger().info(f"run ended after {steps} pushes: {reason}"
+                               + (f" ({message})" if message else ""))
+        return RunTask.Result(success=stop is None, steps=steps, reason=reason,
+                              final_objects=final, message=message)
+
+
+class _NeverCanceled:
+    """A stand-in goal handle whose cancel is never requested (waiting out a child goal)."""
+
+    is_cancel_requested = False
+
+
+class _DynamicsClient:
+    """The /sqpd/predict_push client on a private node and executor, so a call can block
+    inside plan_push (the planner's own executor is busy running the goal)."""
+
+    def __init__(self, owner: Node, timeout: float, attempts: int, wait: float) -> None:
+        self._timeout = timeout  # per attempt [s, wall]
+        self._attempts = attempts
+        self._wait = wait  # for the service to appear [s, wall]
+        self._node = rclpy.create_node(f"{owner.get_name()}_dynamics_client",
+                                       context=owner.context, use_global_arguments=False)
+        self._executor = SingleThreadedExecutor(context=owner.context)
+        self._executor.add_node(self._node)
+        self._client = self._node.create_client(PredictPush, "/sqpd/predict_push")
+
+    def call(self, request: PredictPush.Request) -> PredictPush.Response:
+        """One request; TimeoutError when the service is absent or never answers."""
+        deadline = time.monotonic() + self._wait
+        while not self._client.service_is_ready():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"/sqpd/predict_push is not available after {self._wait} s")
+            self._executor.spin_once(timeout_sec=0.05)
+        return call_service(self._client, request,
+                            lambda t: self._executor.spin_once(timeout_sec=t),
+                            timeout=self._timeout * self._attempts, resend_after=self._timeout)
+
+    def destroy(self) -> None:
+        self._executor.shutdown()
+        self._node.destroy_node()
+
+
+#: (name, default, description, bounds) of the planner's time parameters.
+_TIMEOUTS = (
+    ("perception_timeout", 30.0, "longest wait for a fresh /sqpd/objects [s, wall]",
+     (0.1, 3600.0)),
+    ("observation_delay", 0.2, "an observation counts when stamped this long after the push "
+     "ended: the objects settle [s, node clock]", (0.0, 10.0)),
+    ("prediction_timeout", 30.0, "a PredictPush request unanswered this long is sent again "
+     "[s, wall]", (0.1, 3600.0)),
+    ("server_timeout", 30.0, "longest wait for a service or action server to appear [s, wall]",
+     (0.1, 3600.0)),
+    ("execution_timeout", 300.0, "longest wait for a push or grasp result [s, wall]",
+     (1.0, 36000.0)),
+)
+
+
+def _limits(node: Node, steps: int, max_steps: int, samples: int, max_samples: int,
+            horizon: int) -> GoalLimits:
+    """The goal limits; ParameterError where a default exceeds its limit."""
+    if steps > max_steps:
+        raise ParameterError(node, "max_steps", steps, f"at most max_steps_limit ({max_steps})")
+    if samples > max_samples:
+        raise ParameterError(node, "num_samples", samples, f"at most max_samples ({max_samples})")
+    return GoalLimits(default_steps=steps, max_steps=max_steps, default_samples=samples,
+                      max_samples=max_samples, max_horizon=horizon)
+
+
+def _stamp_ns(msg: SuperquadricArray) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(MPCPlanner, args)
+
+
+if __name__ == "__main__":
+    main()
