@@ -30,6 +30,7 @@ setup(
         ],
         "sqpd.commands": [
             "bench = sqpd_ros.commands:register_bench",
+            "task = sqpd_ros.task_command:register_task",
         ],
     },
 )

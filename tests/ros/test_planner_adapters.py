@@ -1,0 +1,178 @@
+"""The mpc_planner's ROS-free parts, in process (no rclpy.init): the PredictPush adapter is a
+faithful DynamicsModel for plan_push (same plan as the model called directly, one request per
+horizon-1 step, clean failures), RunTask goals become the right core tasks, and objects keep
+their identity across observations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Point
+
+from sqpd_core.cell import CellGeometry
+from sqpd_core.dynamics import create_backend, flat_poses, parse_request, rollout
+from sqpd_core.dynamics.features import shape_class_from_exponents
+from sqpd_core.dynamics.interface import ObjectSet, PushBatch
+from sqpd_core.geometry import se2_pose
+from sqpd_core.planning.costs import Task, TaskKind
+from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
+from sqpd_core.planning.mpc import MPCConfig, plan_push
+from sqpd_interfaces.action import RunTask
+from sqpd_interfaces.srv import PredictPush
+from sqpd_ros.conversions import superquadric_arrays
+from sqpd_ros.service_dynamics import DynamicsUnavailableError, ServiceDynamics
+from sqpd_ros.task_goal import GoalError, GoalLimits, associate, build_task, parse_goal
+
+CELL = CellGeometry()
+
+
+@pytest.fixture(scope="module")
+def sqpdnet():
+    return create_backend("sqpdnet", precision="float32", num_threads=1)
+
+
+def _scene() -> ObjectSet:
+    """Two boxes and a cylinder close together on the table (base frame)."""
+    poses = se2_pose(np.array([0.38, 0.43, 0.40]), np.array([-0.03, 0.02, 0.07]),
+                     np.array([0.3, -0.5, 0.0]))
+    sizes = np.array([[0.03, 0.04, 0.03], [0.025, 0.025, 0.04], [0.03, 0.03, 0.05]])
+    poses[:, 2, 3] = CELL.table_z + sizes[:, 2]
+    return ObjectSet(poses, sizes, np.full(3, 0.2), np.array([0.2, 0.2, 1.0]), CELL.table_z)
+
+
+class _Server:
+    """Answers PredictPush as dynamics_server does (parse, rollout, flatten), in process."""
+
+    def __init__(self, model) -> None:
+        self.model = model
+        self.requests: list[PredictPush.Request] = []
+
+    def __call__(self, request: PredictPush.Request) -> PredictPush.Response:
+        self.requests.append(request)
+        a = superquadric_arrays(request.objects)
+        parsed = parse_request(a["positions"], a["quaternions"], a["sizes"], a["e1"], a["e2"],
+                               request.action_frame, request.horizon,
+                               np.asarray(request.actions), table_z=CELL.table_z,
+                               max_objects=16, max_rows=100000)
+        poses = rollout(self.model, parsed)
+        k, h, n = poses.shape[:3]
+        return PredictPush.Response(success=True, num_sequences=k, horizon=h, num_objects=n,
+                                    poses=flat_poses(poses).reshape(-1))
+
+
+@pytest.mark.parametrize(("task", "horizon"), [(Task(TaskKind.SINGULATION), 1),
+                                               (Task(TaskKind.GRASP_CLUTTER, target=2), 3)])
+def test_the_adapter_plans_as_the_model_itself(sqpdnet, task: Task, horizon: int) -> None:
+    scene = _scene()
+    shape = shape_class_from_exponents(scene.e1, scene.e2)
+    config = MPCConfig(num_sequences=40, horizon=horizon)
+    grasp = GraspPlanner(GraspConfig()) if horizon > 1 else None
+    direct = plan_push(sqpdnet, scene, shape, task, config, np.random.default_rng(3), grasp)
+    server = _Server(sqpdnet)
+    adapter = ServiceDynamics(server, scene)
+    served = plan_push(adapter, scene, shape, task, config, np.random.default_rng(3), grasp)
+    assert direct is not None and served is not None
+    np.testing.assert_allclose(served.actions, direct.actions, atol=1e-6)
+    np.testing.assert_allclose(served.costs, direct.costs, atol=1e-6)
+    np.testing.assert_allclose(served.predicted, direct.predicted, atol=1e-5)
+    k = len(direct.costs)
+    if horizon == 1:  # every candidate of the step in one request
+        assert adapter.calls == 1 and adapter.rows == k
+        assert len(server.requests[0].actions) == 4 * k
+    else:  # step h re-predicts the h earlier steps of each sequence
+        assert adapter.calls >= horizon
+        assert adapter.rows <= k * horizon * (horizon + 1) // 2
+    assert adapter.elapsed_s > 0
+
+
+def test_the_adapter_fails_cleanly(sqpdnet) -> None:
+    scene = _scene()
+    push_rows = np.array([[0.30, 0.0, CELL.table_z + 0.01, 0.0]])
+    poses = scene.poses[None]
+
+    def silent(_request):
+        raise TimeoutError("no response from /sqpd/predict_push within 1 s (3 attempts)")
+
+    def refusing(_request):
+        return PredictPush.Response(success=False, message="objects[0].e1 is not finite")
+
+    def short(request):
+        answer = _Server(sqpdnet)(request)
+        answer.poses = answer.poses[:-7]
+        return answer
+
+    push = PushBatch(start=push_rows[:, :3], yaw=push_rows[:, 3])
+    for call, words in ((silent, "3 attempts"), (refusing, "e1 is not finite"),
+                        (short, "answered K, H, N")):
+        with pytest.raises(DynamicsUnavailableError, match=words):
+            ServiceDynamics(call, scene).predict(poses, scene, push)
+    adapter = ServiceDynamics(_Server(sqpdnet), scene)
+    moved = scene.poses.copy()
+    moved[0, 0, 3] += 0.01
+    with pytest.raises(ValueError, match="did not predict"):
+        adapter.predict(moved[None], scene, push)
+
+
+def _goal(**fields) -> RunTask.Goal:
+    return RunTask.Goal(**fields)
+
+
+@pytest.mark.parametrize(("goal", "words"), [
+    (_goal(task="stacking"), "task 'stacking' unknown"),
+    (_goal(task="moving"), "at least one goal"),
+    (_goal(task="moving", goal_positions=[Point(x=0.4, y=float("inf"))]), "must be finite"),
+    (_goal(task="moving", goal_positions=[Point(x=0.9)]), "outside the workspace"),
+    (_goal(task="moving", goal_positions=[Point(x=0.4)], target_ids=[0, 1]), "2 target_ids"),
+    (_goal(task="singulation", goal_positions=[Point(x=0.4)]), "takes no goal_positions"),
+    (_goal(task="singulation", target_ids=[1]), "takes no target_ids"),
+    (_goal(task="singulation", tau=0.9), "tau must be in"),
+    (_goal(task="interactive_moving"), "exactly one goal"),
+    (_goal(task="grasping_large", target_ids=[1, 2]), "one target object"),
+    (_goal(task="singulation", max_steps=101), "max_steps = 101 exceeds"),
+    (_goal(task="singulation", num_samples=2001), "num_samples = 2001 exceeds"),
+    (_goal(task="singulation", horizon=6), "horizon = 6 exceeds"),
+    (_goal(task="moving", goal_positions=[Point(x=0.4), Point(x=0.5)], target_ids=[3, 3]),
+     "repeat"),
+])
+def test_malformed_goals_are_refused_with_a_reason(goal: RunTask.Goal, words: str) -> None:
+    with pytest.raises(GoalError, match=words):
+        parse_goal(goal, GoalLimits(), CELL)
+
+
+def test_goals_become_core_tasks() -> None:
+    ids = np.array([4, 7, 9])
+    scene = _scene()
+    spec = parse_goal(_goal(task="singulation"), GoalLimits(), CELL)
+    assert (spec.max_steps, spec.num_samples, spec.tau) == (10, 100, 0.20)
+    task, order = build_task(spec, ids, scene.sizes, scene.e2)
+    assert task == Task(TaskKind.SINGULATION) and order.tolist() == [0, 1, 2]
+    labelled = _goal(task="moving", goal_positions=[Point(x=0.3), Point(x=0.4), Point(x=0.5)],
+                     target_ids=[9, 4, 7])
+    task, order = build_task(parse_goal(labelled, GoalLimits(), CELL), ids, scene.sizes,
+                             scene.e2)
+    assert task.labelled and order.tolist() == [2, 0, 1]  # goal i belongs to tracked object i
+    with pytest.raises(GoalError, match="not among the observed ids"):
+        build_task(parse_goal(_goal(task="grasping_large", target_ids=[5]), GoalLimits(), CELL),
+                   ids, scene.sizes, scene.e2)
+    defaults = {"interactive_moving": int(np.argmin(np.prod(scene.sizes, axis=1))),
+                "grasping_large": int(np.argmax(np.prod(scene.sizes, axis=1))),
+                "grasping_clutter": 2}  # the only cylinder
+    for name, target in defaults.items():
+        points = [Point(x=0.3)] if name == "interactive_moving" else []
+        spec = parse_goal(_goal(task=name, goal_positions=points), GoalLimits(), CELL)
+        assert build_task(spec, ids, scene.sizes, scene.e2)[0].target == target, name
+
+
+def test_association_keeps_identities_through_a_push() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        tracked = rng.uniform(-0.2, 0.2, size=(4, 2))
+        if np.min(np.linalg.norm(tracked[:, None] - tracked[None], axis=-1)
+                  + np.eye(4)) < 0.07:
+            continue  # the scenes of the cell keep objects >= 7 cm apart
+        moved = tracked + rng.normal(0.0, 0.01, size=(4, 2))  # prediction errors of ~1 cm
+        shuffle = rng.permutation(4)
+        order = associate(moved[shuffle], tracked)
+        np.testing.assert_array_equal(shuffle[order], np.arange(4))
+    with pytest.raises(ValueError, match="3 observed objects for 4 tracked"):
+        associate(np.zeros((3, 2)), np.zeros((4, 2)))
