@@ -46,6 +46,9 @@ _DH_ROWS: tuple[tuple[float, float, float], ...] = (
 _FLANGE_D = 0.107
 #: Rotation of the Franka Hand about the flange z axis [rad].
 _HAND_YAW = -math.pi / 4
+#: Rows per block of the vectorised FK: a block's arrays stay in the CPU cache, which makes
+#: it about 10x faster per row than one pass over 10^5 rows.
+_BLOCK = 2048
 
 
 @dataclass(frozen=True)
@@ -116,6 +119,10 @@ class FrankaArm:
         self.model = self._build()
         self._data = self.model.createData()
         self._hand_id = self.model.getFrameId(self.hand_frame)
+        # (4, 4) placements of joints 1..7 in their parents and of the hand in joint 7's frame.
+        self._placements = [np.array(self.model.jointPlacements[i].homogeneous)
+                            for i in range(1, NUM_JOINTS + 1)]
+        self._hand_placement = np.array(self.model.frames[self._hand_id].placement.homogeneous)
 
     def _build(self) -> pin.Model:
         model = pin.Model()
@@ -164,6 +171,58 @@ class FrankaArm:
         """Whether joints ``q`` (7,) [rad] lie inside the position limits (inclusive)."""
         values = self._joints(q)
         return bool(np.all(values >= self.limits.lower) and np.all(values <= self.limits.upper))
+
+    def hand_poses(self, q: ArrayLike) -> FloatArray:
+        """Vectorised :meth:`hand_pose`: (M, 4, 4) float64 poses base -> ``<arm_id>_hand`` [m]
+        at (M, 7) float64 joints [rad] (numpy, thread-safe, no pinocchio call per row)."""
+        return self._chain(q)[1]
+
+    def hand_jacobians(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Hand poses and geometric Jacobians at (M, 7) float64 joints [rad].
+
+        Returns:
+            ``(poses, jacobians)``: (M, 4, 4) float64 hand poses, base frame [m], and (M, 6, 7)
+            float64 Jacobians of the hand origin's linear velocity [m/s] (rows 0-2) and the
+            hand's angular velocity [rad/s] (rows 3-5), both in the base frame, per joint rate.
+        """
+        frames, hand = self._chain(q)
+        axes = frames[:, :, :3, 2]  # (M, 7, 3) joint axes (each joint turns about its z)
+        lever = hand[:, None, :3, 3] - frames[:, :, :3, 3]  # (M, 7, 3)
+        jacobians = np.empty((len(hand), 6, NUM_JOINTS))
+        for row, (a, b) in enumerate(((1, 2), (2, 0), (0, 1))):  # axes x lever, by component
+            jacobians[:, row] = axes[:, :, a] * lever[:, :, b] - axes[:, :, b] * lever[:, :, a]
+        jacobians[:, 3:] = axes.transpose(0, 2, 1)
+        return hand, jacobians
+
+    def _chain(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(M, 7, 4, 4) float64 joint frames (after each joint's rotation) and (M, 4, 4) hand
+        poses at (M, 7) joints, from the model's joint placements (the DH table)."""
+        values = np.asarray(q, dtype=np.float64)
+        if values.ndim != 2 or values.shape[1] != NUM_JOINTS or not np.all(np.isfinite(values)):
+            raise ValueError(f"q must be (M, {NUM_JOINTS}) finite joint angles [rad], got shape "
+                             f"{values.shape}")
+        frames = np.empty((len(values), NUM_JOINTS, 4, 4))
+        hands = np.empty((len(values), 4, 4))
+        for first in range(0, len(values), _BLOCK):
+            rows = slice(first, first + _BLOCK)
+            hands[rows] = self._chain_block(values[rows], frames[rows])
+        return frames, hands
+
+    def _chain_block(self, q: FloatArray, frames: FloatArray) -> FloatArray:
+        """:meth:`_chain` of (B, 7) joints: fills ``frames`` (B, 7, 4, 4), returns the hands."""
+        m = len(q)
+        pose = np.broadcast_to(self._placements[0], (m, 4, 4))
+        c, s = np.cos(q), np.sin(q)
+        for i in range(NUM_JOINTS):
+            if i:  # (B, 4, 4) @ (4, 4) as one (4B, 4) @ (4, 4) product
+                pose = (pose.reshape(-1, 4) @ self._placements[i]).reshape(m, 4, 4)
+            x, y = pose[:, :, 0], pose[:, :, 1]
+            frame = frames[:, i]
+            frame[:, :, 0] = c[:, i, None] * x + s[:, i, None] * y  # pose @ RotZ(q_i)
+            frame[:, :, 1] = c[:, i, None] * y - s[:, i, None] * x
+            frame[:, :, 2:] = pose[:, :, 2:]
+            pose = frame
+        return (pose.reshape(-1, 4) @ self._hand_placement).reshape(m, 4, 4)
 
     def _joints(self, q: ArrayLike) -> FloatArray:
         values = np.asarray(q, dtype=np.float64)

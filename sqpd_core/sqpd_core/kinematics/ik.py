@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from sqpd_core.geometry import matrix_to_quat
 from sqpd_core.kinematics.franka import NUM_JOINTS, FrankaArm
 
 #: A conventional "ready" configuration of the Franka arms [rad], inside both arms' limits.
@@ -117,3 +118,91 @@ def solve_hand_ik(arm: FrankaArm, target: np.ndarray, seeds: np.ndarray,
     if best is None:
         raise ValueError("seeds must hold at least one (7,) configuration")
     return best
+
+
+@dataclass(frozen=True)
+class BatchIKResult:
+    """Outcome of :func:`solve_hand_ik_batch`, one row per target.
+
+    Attributes:
+        success: (M,) bool, the tolerances of :class:`IKConfig` are met.
+        q: (M, 7) float64 joints [rad], within the arm's limits (the last iterate).
+        position_error: (M,) float64 [m]. orientation_error: (M,) float64 [rad].
+    """
+
+    success: np.ndarray
+    q: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+
+
+def _rotation_vectors(R: np.ndarray) -> np.ndarray:
+    """(M, 3) float64 rotation vectors [rad] (axis times angle in [0, pi]) of (M, 3, 3)
+    rotations: from the trace and the skew part, via the quaternion near a half-turn."""
+    skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]],
+                    axis=1)
+    sine = np.linalg.norm(skew, axis=1) / 2.0
+    cosine = (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0) / 2.0
+    angle = np.arctan2(sine, cosine)
+    scale = np.where(sine > 1e-9, angle / np.maximum(2.0 * sine, 1e-18), 0.5)
+    vectors = skew * scale[:, None]
+    flip = cosine < -0.9  # the skew part vanishes towards pi: take the axis from the quaternion
+    if np.any(flip):
+        quaternions = matrix_to_quat(R[flip])
+        norm = np.maximum(np.linalg.norm(quaternions[:, :3], axis=1, keepdims=True), 1e-18)
+        vectors[flip] = quaternions[:, :3] / norm * (2.0 * np.arctan2(
+            norm, quaternions[:, 3:]))
+    return vectors
+
+
+def solve_hand_ik_batch(arm: FrankaArm, targets: np.ndarray, seeds: np.ndarray,
+                        config: IKConfig, max_iterations: int | None = None,
+                        limit_margin: float = 0.0) -> BatchIKResult:
+    """Vectorised damped least squares: M hand targets from M seeds at once.
+
+    The same step as :func:`solve_hand_ik` with the error and the Jacobian in the base frame
+    (hand position error, rotation vector of ``R_target R^T``); joints are clipped to the
+    limits (``limit_margin`` inside them) after every step. Rows stop iterating once within
+    tolerance.
+
+    Args:
+        arm: the kinematic model.
+        targets: (M, 4, 4) float64 hand poses, base frame [m].
+        seeds: (M, 7) float64 start configurations [rad].
+        config: damping and tolerances (``max_iterations`` unless given).
+        max_iterations: iteration cap of this call (a warm start needs only a few).
+        limit_margin: solutions stay this far inside the position limits [rad], >= 0.
+    """
+    lower = np.array(arm.limits.lower) + limit_margin
+    upper = np.array(arm.limits.upper) - limit_margin
+    if not (limit_margin >= 0.0 and np.all(lower < upper)):
+        raise ValueError(f"limit_margin must be >= 0 and leave a range, got {limit_margin}")
+    q = np.clip(np.asarray(seeds, dtype=np.float64).reshape(-1, NUM_JOINTS), lower, upper)
+    targets = np.asarray(targets, dtype=np.float64).reshape(-1, 4, 4)
+    if len(targets) != len(q):
+        raise ValueError(f"{len(targets)} targets but {len(q)} seeds")
+    iterations = config.max_iterations if max_iterations is None else max_iterations
+    damping = config.damping**2 * np.eye(6)
+    active = np.arange(len(q))
+    position_error = np.full(len(q), np.inf)
+    orientation_error = np.full(len(q), np.inf)
+    for iteration in range(iterations + 1):
+        hand, jacobian = arm.hand_jacobians(q[active])
+        goal = targets[active]
+        error = np.concatenate([goal[:, :3, 3] - hand[:, :3, 3],
+                                _rotation_vectors(goal[:, :3, :3]
+                                                  @ hand[:, :3, :3].transpose(0, 2, 1))], axis=1)
+        position_error[active] = np.linalg.norm(error[:, :3], axis=1)
+        orientation_error[active] = np.linalg.norm(error[:, 3:], axis=1)
+        done = ((position_error[active] <= config.position_tolerance)
+                & (orientation_error[active] <= config.orientation_tolerance))
+        keep = ~done
+        active, jacobian, error = active[keep], jacobian[keep], error[keep]
+        if not len(active) or iteration == iterations:
+            break
+        gram = jacobian @ jacobian.transpose(0, 2, 1) + damping
+        step = (jacobian.transpose(0, 2, 1) @ np.linalg.solve(gram, error[:, :, None]))[:, :, 0]
+        q[active] = np.clip(q[active] + step, lower, upper)
+    success = ((position_error <= config.position_tolerance)
+               & (orientation_error <= config.orientation_tolerance))
+    return BatchIKResult(success, q, position_error, orientation_error)
