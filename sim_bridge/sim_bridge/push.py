@@ -56,6 +56,7 @@ from sim_bridge.cell.robot import PandaRobot
 from sqpd_core.cell import CellGeometry
 from sqpd_core.geometry.transforms import make_pose, rot_z
 from sqpd_core.planning.gripper import PushToolConfig
+from sqpd_core.planning.trajectory import MotionConfig
 
 __all__ = [
     "PHASES",
@@ -108,8 +109,10 @@ class PushConfig:
 
     #: Default push travel [m] (the cell's, :attr:`CellGeometry.push_distance`).
     distance: float = CellGeometry.push_distance
-    #: Via points along the push line (paper: 10), each solved by IK.
-    num_via_points: int = 10
+    #: Via points along the push line (paper: 10), each solved by IK. This and the other
+    #: via point / speed defaults below are the executor's
+    #: (:class:`sqpd_core.planning.trajectory.MotionConfig`, their one owner).
+    num_via_points: int = MotionConfig.num_via_points
     #: Tool tilt off vertical, leaning into the push direction [rad] (paper: 15 deg). The tool
     #: geometry's one owner is :class:`sqpd_core.planning.gripper.PushToolConfig`, which the
     #: planner's sweep check uses too.
@@ -121,23 +124,23 @@ class PushConfig:
     #: 0.192 m workspace height from any push height, which ``fast_transit`` relies on).
     approach_height: float = PushToolConfig.approach_height
     #: Lift above the end of the push line after the push [m] (paper: 0.3).
-    retreat_height: float = 0.30
+    retreat_height: float = MotionConfig.retreat_height
     #: Gripper opening during the push [m] (closed).
     gripper_width: float = 0.0
     #: Tool speed along the push line [m/s] (quasi-static; paper: 0.05).
-    push_speed: float = 0.05
+    push_speed: float = MotionConfig.push_speed
     #: Tool speed of the vertical descent [m/s].
-    descend_speed: float = 0.15
+    descend_speed: float = MotionConfig.descend_speed
     #: Tool speed of the vertical retreat [m/s].
-    retreat_speed: float = 0.20
+    retreat_speed: float = MotionConfig.retreat_speed
     #: Spacing of the IK via points on the descent and retreat lines [m].
-    line_step: float = 0.02
+    line_step: float = MotionConfig.line_step
     #: Mean joint speed of the transit moves (largest joint) [rad/s]; the cubic peaks at 1.5x.
     transit_joint_speed: float = 0.8
     #: Shortest transit move [s] (also lets the gripper close during the approach).
     min_transit_time: float = 0.5
     #: Largest joint change between neighbouring IK via points [rad]; more = IK branch flip.
-    max_joint_step: float = 0.5
+    max_joint_step: float = MotionConfig.max_joint_step
     #: Teleport the collision-free transit phases instead of tracking them (data generation).
     fast_transit: bool = False
     #: Extra time a phase may take after its reference ends before it times out [s].
