@@ -21,9 +21,10 @@ reason). Then, up to ``max_steps`` pushes:
    collision-free candidate (the D.1 draw of plan_push with one sequence and the no-motion
    model, no dynamics). No collision-free push, or every sampled sequence predicted to leave
    the workspace -> ``no_valid_push``;
-4. the chosen push on ``/sqpd/execute_push``; a failed push counts as a step and the loop goes
-   on from a fresh observation, ``max_execution_failures`` failures in a row ->
-   ``execution_failed``;
+4. the chosen push on ``/sqpd/execute_push``. A failed push counts as a step and the loop goes
+   on from a fresh observation: where no object moved (more than ``UNCHANGED_TOLERANCE``) the
+   next best push of the same MPC step is tried (the executor refused it, e.g. no IK), else a
+   new MPC step; ``max_execution_failures`` failures in a row -> ``execution_failed``;
 5. feedback: the step, the chosen push and its cost, the observed objects and the predicted ones
    after the push (Superquadric.id = tracked index), the wall times of the step's parts.
 
@@ -53,6 +54,7 @@ from sqpd_core.cell import CellGeometry
 from sqpd_core.dynamics.features import shape_class_from_exponents
 from sqpd_core.dynamics.interface import ObjectSet
 from sqpd_core.dynamics.registry import create_backend
+from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
 from sqpd_core.geometry import pose_from_pos_quat, pose_to_pos_quat
 from sqpd_core.kinematics import ARM_IDS, arm_model
 from sqpd_core.planning.costs import GRASP_TASKS, Task, objects_on_table, task_done
@@ -74,6 +76,9 @@ PLANNERS = ("model", "random")
 OBJECTS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: Range of the table_z parameter [m] (as the other nodes').
 TABLE_Z_BOUNDS = (-1.0, 1.5)
+#: A failed push that moved no object more than this [m] (recognition noise is a few mm) left
+#: the scene as planned on: the next best push of the same MPC step is tried.
+UNCHANGED_TOLERANCE = 0.02
 #: Opening added to the grasped extent before closing, capped at the hand's opening [m].
 GRASP_CLEARANCE = 0.02
 
@@ -226,6 +231,7 @@ class MPCPlanner(Node):
             self._grasp_planner = _TimedGraspPlanner(self._grasp_config)
         after = self._now_ns()
         tracked: _Tracked | None = None
+        failed: _Candidate | None = None
         failures = 0
         try:
             while True:
@@ -238,13 +244,19 @@ class MPCPlanner(Node):
                 if steps >= spec.max_steps:
                     raise _RunEnded("max_steps", f"not done after {steps} pushes")
                 times = {"perception_ms": perception_ms}
-                plan = self._plan(spec, tracked.task, objects, rng, times)
-                tracked.reference_xy = plan.predicted[0, :, :2, 3].copy()
-                ok, message = await self._execute_push(handle, plan, times)
+                if failed is not None and _unchanged(failed.objects, objects):
+                    push = failed.next()  # the last push failed and moved nothing
+                else:
+                    plan = self._plan(spec, tracked.task, objects, rng, times)
+                    push = _Candidate(plan, 0, objects, self._cell.table_z)
+                if push.predicted is not None:
+                    tracked.reference_xy = push.predicted[:, :2, 3].copy()
+                ok, message = await self._execute_push(handle, push, times)
                 if not ok:  # the scene may not have moved as predicted
                     tracked.reference_xy = objects.poses[:, :2, 3].copy()
                 steps += 1
-                self._feedback(handle, steps - 1, plan, objects, observed, times)
+                self._feedback(handle, steps - 1, push, objects, observed, times)
+                failed = None if ok else push
                 failures = 0 if ok else failures + 1
                 if failures >= self._max_failures:
                     raise _RunEnded("execution_failed", f"{failures} failed pushes in a row, "
@@ -351,18 +363,21 @@ class MPCPlanner(Node):
                 raise _RunEnded("grasp_failed", message)
         return True
 
-    async def _execute_push(self, handle: ServerGoalHandle, plan: MPCResult,
+    async def _execute_push(self, handle: ServerGoalHandle, push: _Candidate,
                             times: dict[str, float]) -> tuple[bool, str]:
-        """Run the chosen push on /sqpd/execute_push: (success, message); fills ``times``."""
-        push = Push(start=Point(x=float(plan.start[0]), y=float(plan.start[1]),
-                                z=float(plan.start[2])),
-                    yaw=float(plan.yaw), distance=self._cell.push_distance)
+        """Run ``push`` on /sqpd/execute_push: (success, message); fills ``times``."""
         t0 = time.perf_counter()
         try:
-            return await self._action(handle, self._push, ExecutePush.Goal(push=push),
+            return await self._action(handle, self._push,
+                                      ExecutePush.Goal(push=self._push_msg(push)),
                                       "/sqpd/execute_push")
         finally:
             times["execution_ms"] = 1e3 * (time.perf_counter() - t0)
+
+    def _push_msg(self, push: _Candidate) -> Push:
+        return Push(start=Point(x=float(push.start[0]), y=float(push.start[1]),
+                                z=float(push.start[2])),
+                    yaw=float(push.yaw), distance=self._cell.push_distance)
 
     async def _action(self, handle: ServerGoalHandle, client: ActionClient, goal,
                       name: str) -> tuple[bool, str]:
@@ -392,17 +407,14 @@ class MPCPlanner(Node):
         answer = result.result().result
         return bool(answer.success), str(answer.message)
 
-    def _feedback(self, handle: ServerGoalHandle, step: int, plan: MPCResult,
+    def _feedback(self, handle: ServerGoalHandle, step: int, push: _Candidate,
                   objects: ObjectSet, observed: list[Superquadric],
                   times: dict[str, float]) -> None:
-        predicted = ObjectSet(plan.predicted[0], objects.sizes, objects.e1, objects.e2,
-                              objects.table_z)
-        push = Push(start=Point(x=float(plan.start[0]), y=float(plan.start[1]),
-                                z=float(plan.start[2])),
-                    yaw=float(plan.yaw), distance=self._cell.push_distance)
+        predicted = ([] if push.predicted is None else scene_messages(ObjectSet(
+            push.predicted, objects.sizes, objects.e1, objects.e2, objects.table_z)))
         handle.publish_feedback(RunTask.Feedback(
-            step=step, best_cost=float(plan.cost), chosen_push=push,
-            predicted_objects=scene_messages(predicted), observed_objects=observed, **times))
+            step=step, best_cost=push.cost, chosen_push=self._push_msg(push),
+            predicted_objects=predicted, observed_objects=observed, **times))
 
     def _finish(self, handle: ServerGoalHandle, stop: _RunEnded | None, steps: int,
                 final: list[Superquadric]) -> RunTask.Result:
@@ -418,6 +430,42 @@ class MPCPlanner(Node):
                                + (f" ({message})" if message else ""))
         return RunTask.Result(success=stop is None, steps=steps, reason=reason,
                               final_objects=final, message=message)
+
+
+class _Candidate:
+    """The push of rank ``rank`` (0 = the best) of an MPC step on ``objects``.
+
+    Attributes:
+        start: (3,) float64 push point [m], base frame. yaw: [rad]. cost: its sequence's cost.
+        predicted: (N, 4, 4) float64 poses predicted after it (the best push only; None for
+            the others, whose predictions the MPC result does not keep).
+    """
+
+    def __init__(self, plan: MPCResult, rank: int, objects: ObjectSet, table_z: float) -> None:
+        order = np.argsort(plan.costs, kind="stable")
+        if rank >= len(order) or not np.isfinite(plan.costs[order[rank]]):
+            raise _RunEnded("execution_failed", f"the {rank} best pushes failed, no other "
+                            "feasible candidate is left")
+        self.plan, self.rank, self.objects = plan, rank, objects
+        index = int(order[rank])
+        self.cost = float(plan.costs[index])
+        if rank == 0:
+            self.start, self.yaw, self.predicted = plan.start, plan.yaw, plan.predicted[0]
+        else:
+            push = resolve_pushes(plan.actions[index:index + 1, 0], ActionFrame.OBJECT_RELATIVE,
+                                  objects.poses[None], table_z)
+            self.start, self.yaw, self.predicted = push.start[0], float(push.yaw[0]), None
+        self._table_z = table_z
+
+    def next(self) -> _Candidate:
+        """The next best push of the same MPC step."""
+        return _Candidate(self.plan, self.rank + 1, self.objects, self._table_z)
+
+
+def _unchanged(before: ObjectSet, after: ObjectSet) -> bool:
+    """Whether no tracked object moved more than UNCHANGED_TOLERANCE (xy) between the two."""
+    moved = np.linalg.norm(after.poses[:, :2, 3] - before.poses[:, :2, 3], axis=-1)
+    return bool(moved.max() < UNCHANGED_TOLERANCE)
 
 
 class _NeverCanceled:
