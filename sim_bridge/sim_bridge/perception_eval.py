@@ -10,6 +10,10 @@ nodes run, timed per stage:
 2. ``segmentation``: the path's segmenter on the 2048 points;
 3. ``recognition``: the path's recogniser on the segments.
 
+Each stage's wall-clock time (``latency_ms``) and this process's CPU time (``cpu_ms``, the
+figure to read when other work shares the machine) are reported as medians over the scenes,
+with the total's 90th percentile.
+
 Scores against the simulator's ground truth come from :mod:`sqpd_core.perception.evaluation`;
 the scene's random source is ``default_rng([seed, set code, scene])``, so a seed fixes every
 scene and every path sees the same capture.
@@ -78,7 +82,8 @@ class _PathRun:
 
     path: PerceptionPath
     scores: list[SceneScore]
-    times: dict[str, list[float]]
+    times: dict[str, list[float]]  # wall-clock seconds per stage
+    cpu: dict[str, list[float]]  # this process's CPU seconds per stage
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -101,7 +106,8 @@ def _run(args: argparse.Namespace) -> int:
     table_z = CellGeometry().table_z
     runs = {name: _PathRun(perception_path(name, table_z=table_z, seed=args.seed,
                                            num_threads=args.threads), [],
-                           {stage: [] for stage in STAGES}) for name in names}
+                           {stage: [] for stage in STAGES}, {stage: [] for stage in STAGES})
+            for name in names}
     counts = list(range(args.objects[0], args.objects[1] + 1))
     skipped = 0
     with SimWorld(CellConfig(), CameraConfig()) as world:
@@ -163,17 +169,18 @@ def _perceive(run: _PathRun, capture: _Capture, rng: np.random.Generator) -> _Re
 
     path = run.path
     config = PipelineConfig()
-    t0 = time.perf_counter()
+    clocks = [(time.perf_counter(), time.process_time())]
     scene = preprocess_scene(capture.cloud, capture.camera_pose, config, rng,
                              labels=capture.labels)
-    t1 = time.perf_counter()
+    clocks.append((time.perf_counter(), time.process_time()))
     labels = (path.segment(scene.points, capture.camera_pose[:3, 3]) if scene.has_objects
               else np.zeros(0, dtype=np.uint32))
-    t2 = time.perf_counter()
+    clocks.append((time.perf_counter(), time.process_time()))
     fits = path.recognize(scene.points, labels, config.geometry.table_z, rng)
-    t3 = time.perf_counter()
-    for stage, seconds in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2), strict=True):
-        run.times[stage].append(seconds)
+    clocks.append((time.perf_counter(), time.process_time()))
+    for stage, (start, end) in zip(STAGES, zip(clocks, clocks[1:], strict=False), strict=True):
+        run.times[stage].append(end[0] - start[0])
+        run.cpu[stage].append(end[1] - start[1])
     true_labels = scene.labels if scene.labels is not None else np.zeros(0, np.uint32)
     run.scores.append(score_scene(true_labels, labels, fits, capture.truth, ScoreConfig(), rng))
     return _Result(scene.points, true_labels, labels, fits)
@@ -183,11 +190,12 @@ def _summary(run: _PathRun) -> dict[str, Any]:
     from sqpd_core.perception.evaluation import summarise
 
     summary: dict[str, Any] = summarise(run.scores)
-    times = {stage: 1000 * np.asarray(t) for stage, t in run.times.items()}
-    total = sum(times.values())
-    summary["latency_ms"] = {stage: float(np.median(t)) for stage, t in times.items()}
-    summary["latency_ms"]["total"] = float(np.median(total))
-    summary["latency_ms"]["total_p90"] = float(np.percentile(total, 90))
+    for key, clock in (("latency_ms", run.times), ("cpu_ms", run.cpu)):
+        times = {stage: 1000 * np.asarray(t) for stage, t in clock.items()}
+        total = sum(times.values())
+        summary[key] = {stage: float(np.median(t)) for stage, t in times.items()}
+        summary[key]["total"] = float(np.median(total))
+        summary[key]["total_p90"] = float(np.percentile(total, 90))
     summary["path"] = run.path.description
     return summary
 
@@ -195,8 +203,9 @@ def _summary(run: _PathRun) -> dict[str, Any]:
 def _table(report: dict[str, Any], names: list[str]) -> str:
     rows = [
         "| path | mIoU | count acc | pos [cm] | rot sym [deg] | size [cm] | Chamfer [cm] | "
-        "matched | preprocess [ms] | segmentation [ms] | recognition [ms] | total p50 [ms] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "matched | preprocess [ms] | segmentation [ms] | recognition [ms] | total p50 [ms] | "
+        "total CPU p50 [ms] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in names:
         s, r, t = (report[name][k] for k in ("segmentation", "recognition", "latency_ms"))
@@ -204,7 +213,8 @@ def _table(report: dict[str, Any], names: list[str]) -> str:
                     f"{r['pos_err_cm']:.2f} | {r['rot_sym_err_deg']:.1f} | "
                     f"{r['size_err_cm']:.2f} | {r['chamfer_cm']:.2f} | "
                     f"{r['matched_fraction']:.2f} | {t['preprocess']:.0f} | "
-                    f"{t['segmentation']:.0f} | {t['recognition']:.0f} | {t['total']:.0f} |")
+                    f"{t['segmentation']:.0f} | {t['recognition']:.0f} | {t['total']:.0f} | "
+                    f"{report[name]['cpu_ms']['total']:.0f} |")
     return "\n".join(rows)
 
 

@@ -6,7 +6,6 @@ on synthetic clouds.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +29,7 @@ from sqpd_core.perception.metrics import (
     segmentation_score,
     size_error,
 )
+from sqpd_core.perception.paths import perception_path
 from sqpd_core.perception.segmentation import (
     GeometricSegmenter,
     SegmentationConfig,
@@ -58,29 +58,20 @@ class PipelineRun:
     position: np.ndarray  # (O,) float64 [m], matched objects
     size: np.ndarray  # (O,) float64 [m], mean per-axis size error
     chamfer: np.ndarray  # (O,) float64 [m], fitted vs true full surface
-    latency: dict[str, float]  # stage -> mean seconds per cloud
 
 
 @pytest.fixture(scope="module")
 def pipeline_run() -> PipelineRun:
     items = list(iter_split(DATA))[::STRIDE]
     assert len(items) == 40
-    table_config, segment_config, fit_config = TableConfig(), SegmentationConfig(), FitConfig()
+    table_config, path = TableConfig(), perception_path("geometric", table_z=TABLE_Z)
     miou, count, position, size, chamfer = [], [], [], [], []
-    latency = {"table": 0.0, "segmentation": 0.0, "fitting": 0.0}
     for item in items:
         rng = np.random.default_rng(0)
-        start = time.perf_counter()
         kept, table = remove_table(item.cloud, table_config, rng=rng, height_prior=TABLE_Z)
-        middle = time.perf_counter()
-        labels = segment_cloud(kept, VIEWPOINT, segment_config)
-        after = time.perf_counter()
+        labels = path.segment(kept, VIEWPOINT)
         table_z = float(table.height_at(kept[:, :2].mean(axis=0, keepdims=True))[0])
-        fits = fit_objects(kept, labels, table_z, fit_config, rng)
-        end = time.perf_counter()
-        for stage, seconds in (("table", middle - start), ("segmentation", after - middle),
-                               ("fitting", end - after)):
-            latency[stage] += seconds / len(items)
+        fits = path.recognize(kept, labels, table_z, rng)
         full = np.zeros(len(item.cloud), dtype=np.uint32)
         full[~table.inliers] = labels
         score = segmentation_score(item.cloud_labels, full)
@@ -101,34 +92,34 @@ def pipeline_run() -> PipelineRun:
                 sample_surface(item.sizes[i], item.e1[i], item.e2[i], 500, surface_rng,
                                pose=item.poses_before[i])))
     return PipelineRun(np.array(miou), np.array(count), np.array(position), np.array(size),
-                       np.array(chamfer), latency)
+                       np.array(chamfer))
 
 
 def test_segmentation_on_push_small(pipeline_run: PipelineRun) -> None:
-    """Table by :func:`remove_table`, then :func:`segment_cloud`; ground truth = cloud_labels.
+    """Table by :func:`remove_table`, then the geometric path's segmenter; ground truth =
+    cloud_labels.
 
-    Measured on these 40 clouds: mIoU 0.879, object count right in 0.775 of the clouds (all 200
-    clouds: 0.881 / 0.79). Plain Euclidean clustering without the concave cuts scores 0.76 / 0.57
-    on 100 of the clouds.
+    Measured on these 40 clouds: mIoU 0.947, object count right in 0.90 of the clouds. Locally
+    convex clustering alone (no voxel step, no join / split by fit error) scored 0.879 / 0.775;
+    plain Euclidean clustering without the concave cuts 0.76 / 0.57 on 100 of the clouds.
     """
-    assert pipeline_run.miou.mean() > 0.84
-    assert pipeline_run.count_correct.mean() > 0.70
+    assert pipeline_run.miou.mean() > 0.92
+    assert pipeline_run.count_correct.mean() > 0.85
 
 
 def test_fitting_after_segmentation_on_push_small(pipeline_run: PipelineRun) -> None:
     """The whole path (fitted table, predicted segments), objects matched with IoU >= 0.5.
 
-    Measured on these 40 clouds (91 matched objects): position error mean 0.63 cm, median
-    0.28 cm (max 9.2 cm); size error 0.39 cm; Chamfer distance to the true surface 0.65 cm
-    (median 0.44 cm). The means are dominated by segments that hold part of a neighbour. Latency
-    per cloud on this 2-core machine (shared with other jobs): table 23 ms, segmentation 24 ms,
-    fitting 200 ms.
+    Measured on these 40 clouds (95 matched objects): position error mean 0.53 cm, median
+    0.29 cm (max 8.7 cm); size error 0.31 cm; Chamfer distance to the true superquadric 0.58 cm
+    (median 0.44 cm). The means are dominated by segments that hold part of a neighbour. Speed
+    is measured by ``sqpd eval perception``, not here.
     """
-    assert len(pipeline_run.position) >= 85
-    assert pipeline_run.position.mean() < 0.01
+    assert len(pipeline_run.position) >= 90
+    assert pipeline_run.position.mean() < 0.008
     assert np.median(pipeline_run.position) < 0.004
-    assert pipeline_run.size.mean() < 0.006
-    assert pipeline_run.chamfer.mean() < 0.009
+    assert pipeline_run.size.mean() < 0.005
+    assert pipeline_run.chamfer.mean() < 0.008
 
 
 def test_fitting_on_true_segments_of_push_small() -> None:

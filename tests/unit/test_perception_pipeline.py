@@ -8,7 +8,12 @@ import pytest
 
 from sqpd_core.cell import CellGeometry
 from sqpd_core.geometry import invert_pose, make_pose
-from sqpd_core.perception.pipeline import PipelineConfig, camera_to_base, preprocess_scene
+from sqpd_core.perception.pipeline import (
+    PipelineConfig,
+    camera_to_base,
+    dense_mask,
+    preprocess_scene,
+)
 
 GEOMETRY = CellGeometry()
 CONFIG = PipelineConfig(geometry=GEOMETRY)
@@ -67,11 +72,25 @@ def test_same_seed_same_points() -> None:
 
 
 def test_few_object_points_are_resampled_up_to_2048() -> None:
-    cloud = _scene([(0.40, 0.0, 0.012, 0.03)])
+    # an 8 x 8 cm box top: 16 x 16 pixels of this 5 mm grid (coarser than the camera's ~2.5 mm)
+    cloud = _scene([(0.40, 0.0, 0.02, 0.03)])
     scene = preprocess_scene(cloud, CAMERA, CONFIG, np.random.default_rng(0))
     assert 10 <= scene.object_points < 2048
     assert scene.points.shape == (2048, 3)
     assert np.mean(np.abs(scene.points[:, 2] - GEOMETRY.table_z - 0.03) < 0.006) > 0.5
+
+
+def test_stray_returns_are_dropped_before_resampling() -> None:
+    """A line of isolated points (flying pixels at a depth edge, 8 mm apart) goes; the box stays."""
+    cloud = _scene([(0.40, 0.0, 0.03, 0.05)])
+    stray = np.column_stack([np.linspace(0.30, 0.36, 8), np.full(8, 0.1),
+                             np.linspace(0.30, 0.33, 8)])
+    T = invert_pose(CAMERA)
+    cloud[1, 1:9] = (stray @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+    scene = preprocess_scene(cloud, CAMERA, CONFIG, np.random.default_rng(0))
+    assert np.abs(scene.points[:, 1] - 0.1).min() > 0.02  # no resampled copy of the line
+    assert np.mean(np.abs(scene.points[:, 2] - GEOMETRY.table_z - 0.05) < 0.006) > 0.95
+    assert dense_mask(stray, CONFIG.outlier_radius, CONFIG.outlier_neighbours).sum() == 0
 
 
 def test_the_table_is_found_off_the_prior() -> None:

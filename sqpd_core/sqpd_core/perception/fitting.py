@@ -33,6 +33,7 @@ from sqpd_core.data.objects import BOX_EXPONENTS, CYLINDER_EXPONENTS, ShapeClass
 from sqpd_core.superquadrics.functions import (
     EXPONENT_MAX,
     EXPONENT_MIN,
+    body_signed_radial_distance,
     signed_radial_distance,
 )
 
@@ -44,13 +45,13 @@ JACOBIAN_STEP = 1.5e-8
 class FitConfig:
     """Superquadric fitting of one segment, base frame (z up)."""
 
-    max_points: int = 300  # the optimisation uses at most this many points of a segment
+    max_points: int = 150  # the optimisation uses at most this many points of a segment
     top_quantile: float = 0.98  # the segment's top is this quantile of its heights [-]
     min_size: float = 0.003  # smallest half-extent [m]
     max_size: float = 0.3  # largest half-extent [m]
     cylinder_e2: float = 0.6  # a fitted e2 at or above this makes a cylinder [-]
     snap: bool = True  # set the class exponents and refit (appendix C.2)
-    max_evaluations: int = 100  # least-squares function evaluations per start
+    max_evaluations: int = 50  # least-squares function evaluations per start
 
     def __post_init__(self) -> None:
         if self.max_points < 4:
@@ -144,7 +145,7 @@ def _batched_residuals(points: np.ndarray, table_z: float, shape_class: ShapeCla
     dx, dy = points[None, :, 0] - params[:, 0:1], points[None, :, 1] - params[:, 1:2]
     body = np.stack([c * dx + s * dy, -s * dx + c * dy,
                      points[None, :, 2] - (table_z + size[:, 2:3])], axis=-1)
-    return np.asarray(signed_radial_distance(body, size[:, None, :], e1, e2), dtype=np.float64)
+    return body_signed_radial_distance(body, size[:, None, :], e1, e2)
 
 
 def _solve(points: np.ndarray, table_z: float, shape_class: ShapeClass | None,
@@ -205,22 +206,24 @@ def fit_superquadric(points: np.ndarray, table_z: float, config: FitConfig,
     top = float(np.quantile(sample[:, 2], config.top_quantile))
     a3 = max((top - table_z) / 2, config.min_size)
     radius = float(half.mean())
-    starts = (np.array([*centre, yaw, *half, a3, *BOX_EXPONENTS]),
-              np.array([*centre, yaw, radius, radius, a3, *CYLINDER_EXPONENTS]))
-    fits = [_solve(sample, table_z, None, start, config) for start in starts]
-    free = min(fits, key=lambda fit: fit[1])[0]
-    shape_class = ShapeClass.CYLINDER if free[7] >= config.cylinder_e2 else ShapeClass.BOX
     if config.snap:
-        if shape_class is ShapeClass.BOX:
-            snapped, _ = _solve(sample, table_z, shape_class, free[:6], config)
-            sizes = snapped[3:6]
+        box, box_cost = _solve(sample, table_z, ShapeClass.BOX,
+                               np.array([*centre, yaw, *half, a3]), config)
+        cylinder, cylinder_cost = _solve(sample, table_z, ShapeClass.CYLINDER,
+                                         np.array([*centre, yaw, radius, a3]), config)
+        if box_cost <= cylinder_cost:
+            shape_class, (x, y, angle), sizes = ShapeClass.BOX, box[:3], box[3:6]
+            e1, e2 = BOX_EXPONENTS
         else:
-            start = np.array([*free[:3], free[3:5].mean(), free[5]])
-            snapped, _ = _solve(sample, table_z, shape_class, start, config)
-            sizes = np.array([snapped[3], snapped[3], snapped[4]])
-        x, y, angle = snapped[:3]
-        e1, e2 = BOX_EXPONENTS if shape_class is ShapeClass.BOX else CYLINDER_EXPONENTS
+            shape_class, (x, y, angle) = ShapeClass.CYLINDER, cylinder[:3]
+            sizes = np.array([cylinder[3], cylinder[3], cylinder[4]])
+            e1, e2 = CYLINDER_EXPONENTS
     else:
+        starts = (np.array([*centre, yaw, *half, a3, *BOX_EXPONENTS]),
+                  np.array([*centre, yaw, radius, radius, a3, *CYLINDER_EXPONENTS]))
+        free = min((_solve(sample, table_z, None, start, config) for start in starts),
+                   key=lambda fit: fit[1])[0]
+        shape_class = ShapeClass.CYLINDER if free[7] >= config.cylinder_e2 else ShapeClass.BOX
         (x, y, angle), sizes, (e1, e2) = free[:3], free[3:6], free[6:8]
     pose = _pose(x, y, math.remainder(angle, 2 * math.pi), table_z + sizes[2])
     error = float(np.mean(np.abs(signed_radial_distance(points, sizes, e1, e2, pose))))

@@ -238,7 +238,23 @@ def signed_radial_distance(
         ValueError: on invalid parameters, points or pose.
     """
     size, e1, e2 = validate_parameters(size, e1, e2)
-    x = _to_body(_as_points(points, "points"), pose)
+    return body_signed_radial_distance(_to_body(_as_points(points, "points"), pose), size, e1, e2)
+
+
+def body_signed_radial_distance(x: np.ndarray, size: np.ndarray, e1: np.ndarray | float,
+                                e2: np.ndarray | float) -> np.ndarray:
+    """:func:`signed_radial_distance` of body-frame points without any input check.
+
+    For inner loops (an optimiser's residuals) whose parameters are valid by construction;
+    everything else calls :func:`signed_radial_distance`.
+
+    Args:
+        x: (..., 3) float64 [m], finite body-frame points.
+        size: (..., 3) float64 [m], half-extents > 0; e1, e2: (...) float64 in [0.2, 1.7].
+
+    Returns:
+        (...,) float64 [m], signed radial distance (broadcast shape).
+    """
     s, q, zero = _scaled(x, size)
     root = np.where(zero, 1.0, _unit_implicit(q, e1, e2)) ** (e1 / 2.0)
     # ||x|| / rho with rho = s * root: the centre-to-surface length along the ray.
