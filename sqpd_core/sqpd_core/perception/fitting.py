@@ -8,14 +8,14 @@ assumed to stand on one of its caps (a cylinder lying on its side is not modelle
 1. Initialisation from the segment: the oriented minimum-area rectangle of the xy footprint
    (rotating calipers over its convex hull) gives the centre, the yaw and a1, a2; a high quantile
    of the heights gives the top, hence a3.
-2. ``scipy.optimize.least_squares`` of the signed radial distance (SQPD-Net eq. 8) of the segment
-   points over (x, y, yaw, a1, a2, a3, e1, e2), e1 and e2 bounded to [0.2, 1.7], once from a box
-   (e1 = e2 = 0.2) and once from a cylinder (e2 = 1, a1 = a2); the lower cost wins. Only the
-   visible top and sides carry points; the table constraint and the footprint initialisation keep
-   the unobserved side and bottom in place.
-3. Class: cylinder if the fitted e2 reaches ``cylinder_e2``, else box. With ``snap`` the
-   exponents are set to the class's (appendix C.2: box 0.2 / 0.2, cylinder 0.2 / 1.0; a cylinder
-   also gets a1 = a2) and pose and sizes are refitted with them fixed.
+2. ``scipy.optimize.least_squares`` of the signed radial distance (SQPD-Net eq. 8) of at most
+   ``max_points`` segment points. With ``snap`` (the default, appendix C.2) one fit per class,
+   with the class's exponents fixed: a box over (x, y, yaw, a1, a2, a3), e1 = e2 = 0.2, and a
+   cylinder over (x, y, yaw, r, a3), e1 = 0.2, e2 = 1; the lower cost gives the class. Without
+   ``snap`` the exponents are free in [0.2, 1.7] (x, y, yaw, a1, a2, a3, e1, e2), fitted once from
+   the box start and once from the cylinder start; the lower cost wins and the class is cylinder
+   if its e2 reaches ``cylinder_e2``. Only the visible top and sides carry points; the table
+   constraint and the footprint initialisation keep the unobserved side and bottom in place.
 
 Measured on ``tests/data/push_small`` (see ``tests/unit/test_perception_geometric.py``).
 """
