@@ -156,20 +156,21 @@ def _register_train_perception(which: argparse._SubParsersAction) -> None:
 
 
 def _run_train_perception(args: argparse.Namespace) -> int:
-    from sqpd_core.perception.training_loop import LoopConfig, train_task
+    from sqpd_core.perception.recognition_training import build_recognition_task
+    from sqpd_core.perception.seg_training import build_segmentation_task
+    from sqpd_core.perception.training_loop import LoopConfig, TrainingTask, train_task
     from sqpd_core.provenance import run_record
 
-    if args.network == "segmentation":
-        from sqpd_core.perception.seg_training import build_segmentation_task as build
-    else:
-        from sqpd_core.perception.recognition_training import build_recognition_task as build
     config = LoopConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                         seed=args.seed, max_minutes=args.max_minutes,
                         checkpoint_every=args.checkpoint_every, threads=args.threads)
-    task = build(args.train, args.val, points=args.points, val_limit=args.val_limit,
-                 noise_std=args.noise_std, seed=args.seed)
+    build = (build_segmentation_task if args.network == "segmentation"
+             else build_recognition_task)
+    task: TrainingTask = build(args.train, args.val, points=args.points,
+                               val_limit=args.val_limit, noise_std=args.noise_std,
+                               seed=args.seed)
     provenance = run_record(data={"train": args.train, "val": args.val}, seed=args.seed)
-    provenance |= {"num_train_tuples": task.num_train, "num_val_tuples": task.num_val}
+    provenance |= task.counts()
     log = train_task(task, config, args.out, provenance, resume=not args.fresh)
     print(json.dumps({k: log[k] for k in ("best", "steps", "total_steps", "train_time_s",
                                           "wall_time_s")}, indent=2))
@@ -199,6 +200,12 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
                    help="inference precision of the learned models (default float32, the "
                         "reference; 'auto' is what dynamics_server runs by default)")
     d.add_argument("--limit", type=int, help="only the first N tuples")
+    d.add_argument("--shapes", choices=("true", "recognised"), default="true",
+                   help="scene given to the models: the simulator's true shapes (default) or "
+                        "the superquadrics perception recognises in each tuple's stored cloud "
+                        "(the robot's view; errors on objects matched to a true one)")
+    d.add_argument("--perception", default="geometric",
+                   help="perception path of --shapes recognised (default geometric)")
     d.add_argument("--json", type=Path, help="write the figures here")
     d.add_argument("--plot", type=Path, help="PNG of representative predictions")
     d.set_defaults(func=_run_eval_dynamics)
@@ -228,7 +235,14 @@ def _run_eval_dynamics(args: argparse.Namespace) -> int:
                                             "precision": args.precision}
                                            if name in checkpoints else {}))
               for name in names}
-    report = evaluate_models(models, tuples, progress=True)
+    recognised = (None if args.shapes == "true"
+                  else _recognised_scenes(tuples, args.perception))
+    report = evaluate_models(models, tuples, progress=True, recognised=recognised)
+    report["shapes"] = args.shapes
+    if recognised is not None:
+        report["perception"] = args.perception
+        report["matched_fraction"] = (sum(len(r.matches) for r in recognised)
+                                      / sum(t.num_objects for t in tuples))
     report["precision"] = {name: getattr(model, "precision", None)
                            for name, model in models.items()}
     report["provenance"] = run_record(data={"split": args.data}, seed=None,
@@ -239,6 +253,39 @@ def _run_eval_dynamics(args: argparse.Namespace) -> int:
     if args.plot:
         plot_predictions(models, tuples, args.plot, title=f"{args.data.name}")
     return 0
+
+
+def _recognised_scenes(tuples: list, path_name: str) -> list:
+    """Each tuple's stored cloud through the perception path ``path_name``: the recognised
+    scenes, matched to the true objects (:class:`~sqpd_core.dynamics.evaluation.RecognisedScene`).
+    """
+    import numpy as np
+    from tqdm.auto import tqdm
+
+    from sqpd_core.dynamics.evaluation import RecognisedScene
+    from sqpd_core.dynamics.interface import ObjectSet
+    from sqpd_core.perception.evaluation import ScoreConfig, TrueObject, match_fits
+    from sqpd_core.perception.paths import capture_viewpoint, perception_path
+
+    viewpoint = capture_viewpoint()
+    scenes = []
+    for index, t in enumerate(tqdm(tuples, desc=f"recognise ({path_name})", leave=False)):
+        if not len(t.cloud):
+            raise SystemExit("eval dynamics --shapes recognised: the tuples hold no clouds "
+                             "(generated with --no-cloud)")
+        path = perception_path(path_name, table_z=float(t.table_z))
+        fits = path.recognize(t.cloud, path.segment(t.cloud, viewpoint), float(t.table_z),
+                              np.random.default_rng(index))
+        truth = [TrueObject(t.shape_class[i], t.poses_before[i], t.sizes[i], t.e1[i], t.e2[i])
+                 for i in range(t.num_objects)]
+        matches = np.array(match_fits(fits, truth, ScoreConfig().match_radius),
+                           dtype=np.int64).reshape(-1, 2)
+        objects = ObjectSet(np.array([f.pose for f in fits]).reshape(-1, 4, 4),
+                            np.array([f.sizes for f in fits]).reshape(-1, 3),
+                            np.array([f.e1 for f in fits]), np.array([f.e2 for f in fits]),
+                            float(t.table_z))
+        scenes.append(RecognisedScene(objects, matches))
+    return scenes
 
 
 def _register_eval_equivariance(which: argparse._SubParsersAction) -> None:

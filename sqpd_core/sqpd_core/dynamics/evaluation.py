@@ -44,8 +44,10 @@ __all__ = [
     "evaluate_model",
     "evaluate_models",
     "object_errors",
+    "RecognisedScene",
     "planar_yaw",
     "push_errors",
+    "recognised_object_errors",
     "report_table",
     "symmetric_errors",
 ]
@@ -175,6 +177,64 @@ def object_errors(model: DynamicsModel, tuples: Iterable[PushTuple], *,
     return ObjectErrors(**{name: np.concatenate(parts) for name, parts in columns.items()})
 
 
+@dataclass(frozen=True, eq=False)
+class RecognisedScene:
+    """What perception made of one tuple's stored cloud.
+
+    Attributes:
+        objects: the recognised scene (every recognised object, spurious ones included), base
+            frame, with the tuple's table height.
+        matches: (K, 2) int64 (recognised index, true index) pairs; unmatched objects on either
+            side carry no error.
+    """
+
+    objects: ObjectSet
+    matches: NDArray[np.int64]
+
+
+def recognised_object_errors(model: DynamicsModel, tuples: Sequence[PushTuple],
+                             scenes: Sequence[RecognisedScene], *,
+                             progress: bool = False) -> ObjectErrors:
+    """Errors of ``model`` fed the *recognised* scene of each tuple (the robot's view).
+
+    The model predicts the recognised objects' poses after the tuple's push. For a recognised
+    object matched to a true one, its predicted motion ``T_pred_after T_rec_before^-1`` is
+    applied to the true pose before the push, and that is scored like :func:`object_errors`
+    scores a prediction: the perception's static pose error does not count, its effect on the
+    predicted motion does. A recognised box's body axes may be a relabelling of the true ones;
+    the motion is the same whatever the labels. Only matched objects are scored.
+
+    Raises:
+        ValueError: tuples and scenes differ in number, or no object was matched.
+    """
+    if len(tuples) != len(scenes):
+        raise ValueError(f"{len(tuples)} tuples but {len(scenes)} recognised scenes")
+    columns: dict[str, list[NDArray[Any]]] = {name: [] for name in ObjectErrors.__annotations__}
+    for t, seen in tqdm(list(zip(tuples, scenes, strict=True)), desc=f"evaluate {model.name}",
+                        disable=not progress, leave=False):
+        if not len(seen.matches):
+            continue
+        push = PushBatch(t.push_start[None].astype(np.float64), np.array([float(t.push_yaw)]))
+        predicted = model.predict(seen.objects.poses[None], seen.objects, push)[0]
+        rec, true = seen.matches[:, 0], seen.matches[:, 1]
+        motion = predicted[rec] @ np.linalg.inv(seen.objects.poses[rec])
+        before, after = t.poses_before[true], t.poses_after[true]
+        estimate = motion @ before
+        truth = ObjectSet(before, t.sizes[true], t.e1[true], t.e2[true], float(t.table_z))
+        position_cm, orientation_deg = push_errors(before, after, estimate)
+        moved_by = 100.0 * np.linalg.norm(after[:, :2, 3] - before[:, :2, 3], axis=-1)
+        columns["num_objects"].append(np.full(len(true), t.num_objects, np.int64))
+        columns["shape_class"].append(np.asarray(t.shape_class, np.uint8)[true])
+        columns["moved"].append((moved_by > 100.0 * MOVED_DISPLACEMENT_M)
+                                | (symmetric_errors(truth, before, after) > MOVED_ROTATION_DEG))
+        columns["position_cm"].append(position_cm)
+        columns["orientation_deg"].append(orientation_deg)
+        columns["symmetric_deg"].append(symmetric_errors(truth, after, estimate))
+    if not columns["moved"]:
+        raise ValueError("no recognised object matched a true one")
+    return ObjectErrors(**{name: np.concatenate(parts) for name, parts in columns.items()})
+
+
 def _breakdown(errors: ObjectErrors, mask: NDArray[np.bool_] | None = None) -> dict[str, Any]:
     """Summary of the selected objects, and of those of them that moved and did not."""
     keep = np.ones(errors.moved.shape, bool) if mask is None else mask
@@ -183,7 +243,8 @@ def _breakdown(errors: ObjectErrors, mask: NDArray[np.bool_] | None = None) -> d
 
 
 def evaluate_model(
-    model: DynamicsModel, tuples: Iterable[PushTuple], *, progress: bool = False
+    model: DynamicsModel, tuples: Sequence[PushTuple], *, progress: bool = False,
+    recognised: Sequence[RecognisedScene] | None = None,
 ) -> dict[str, Any]:
     """Dynamics errors of any backend on push tuples (see the module docstring).
 
@@ -191,6 +252,8 @@ def evaluate_model(
         model: the backend (one ``predict`` call per tuple, K = 1).
         tuples: the test tuples.
         progress: show a tqdm bar.
+        recognised: the recognised scene of every tuple, to feed the model those instead of
+            the true shapes (:func:`recognised_object_errors`).
 
     Returns:
         ``{"model", "num_tuples", "overall": summary, "moved": summary, "unmoved": summary,
@@ -198,11 +261,12 @@ def evaluate_model(
         "unmoved", "cylinder": ...}}`` where a summary is ``{"count", "position_cm": {"mean",
         "std"}, "orientation_deg": {...}, "rot_sym_deg": {...}}``.
     """
-    errors = object_errors(model, tuples, progress=progress)
+    errors = (object_errors(model, tuples, progress=progress) if recognised is None
+              else recognised_object_errors(model, tuples, recognised, progress=progress))
     counts = sorted(int(n) for n in np.unique(errors.num_objects))
     return {
         "model": model.name,
-        "num_tuples": int(sum(np.count_nonzero(errors.num_objects == n) // n for n in counts)),
+        "num_tuples": len(tuples),
         "overall": errors.summary(),
         "moved": errors.summary(errors.moved),
         "unmoved": errors.summary(~errors.moved),
@@ -228,8 +292,9 @@ def _flatten(summary: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def evaluate_models(models: Mapping[str, DynamicsModel], tuples: Sequence[PushTuple],
-                    progress: bool = False) -> dict[str, Any]:
-    """Every model on exactly the same tuples.
+                    progress: bool = False,
+                    recognised: Sequence[RecognisedScene] | None = None) -> dict[str, Any]:
+    """Every model on exactly the same tuples (and the same recognised scenes, if given).
 
     Returns:
         ``{"num_tuples": n, "models": {name: entry}}`` where an entry is ``{"count",
@@ -240,7 +305,7 @@ def evaluate_models(models: Mapping[str, DynamicsModel], tuples: Sequence[PushTu
     """
     report: dict[str, Any] = {"num_tuples": len(tuples), "models": {}}
     for name, model in models.items():
-        result = evaluate_model(model, tuples, progress=progress)
+        result = evaluate_model(model, tuples, progress=progress, recognised=recognised)
         entry = _flatten({**result["overall"], "moved": result["moved"],
                           "unmoved": result["unmoved"]})
         entry["by_num_objects"] = {n: _flatten(s) for n, s in result["by_num_objects"].items()}

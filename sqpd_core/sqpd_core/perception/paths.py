@@ -28,6 +28,17 @@ SegmentFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
 PATHS = ("geometric", "learned")
 
 
+def capture_viewpoint(arm_id: str = "panda") -> np.ndarray:
+    """(3,) float64 camera position [m, base frame] at the capture pose: forward kinematics of
+    :data:`~sqpd_core.cell.DEFAULT_CAPTURE_JOINTS` times the nominal hand-to-camera mount. The
+    segmenter only needs it roughly (it orients normals towards the camera)."""
+    from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, DEFAULT_HAND_TO_CAMERA
+    from sqpd_core.kinematics import arm_model
+
+    hand = arm_model(arm_id).hand_pose(DEFAULT_CAPTURE_JOINTS)
+    return np.asarray((hand @ np.asarray(DEFAULT_HAND_TO_CAMERA))[:3, 3], dtype=np.float64)
+
+
 @dataclass(frozen=True, eq=False)
 class PerceptionPath:
     """A table-free scene cloud -> labels -> superquadrics.

@@ -179,7 +179,7 @@ def _scaled(points: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return s, q, zero
 
 
-def _unit_implicit(q: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
+def _unit_implicit(q: np.ndarray, e1: np.ndarray | float, e2: np.ndarray | float) -> np.ndarray:
     """Implicit function of the unit-size SQ at q (..., 3) with |q_i| <= 1; returns (...,)."""
     absq = np.abs(q)
     xy = absq[..., 0] ** (2.0 / e2) + absq[..., 1] ** (2.0 / e2)
