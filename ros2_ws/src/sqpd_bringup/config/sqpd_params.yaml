@@ -96,3 +96,20 @@ mpc_planner:
     max_execution_failures: 3  # failed pushes in a row before a run fails (execution_failed), 1..100
     execute_grasp: true      # grasping: execute the found grasp on /sqpd/execute_grasp
     grasp_force: 20.0        # grasp force [N], 0.1..140
+
+push_executor:
+  ros__parameters:
+    arm_id: panda            # panda | fr3: joints <arm_id>_joint1..7, their limits, /<arm_id>_arm_controller/joint_trajectory
+    table_z: 0.243           # table top height, base frame [m], -1.0..1.5: the safety envelope's floor
+    goal_tolerance: 0.01     # a trajectory succeeded when every arm joint is within this of its end [rad], 1e-4..0.5
+    timeout_margin: 5.0      # a trajectory fails this long after its planned duration [s, node clock], 0.1..600
+    max_joint_state_age: 0.5  # no motion starts on a /joint_states older than this [s, node clock], 0.001..60
+    gripper_action: /sim/gripper/move  # MoveGripper server; on the real cell a franka_gripper adapter
+    # Joints a push returns to [rad]: the camera capture pose (sqpd_core.cell.DEFAULT_CAPTURE_JOINTS).
+    home_joints: [0.0, -0.67, 0.0, -0.86, 0.0, 0.6, 0.7854]
+    return_home: true        # a push ends with a move back to home_joints
+    max_push_distance: 0.1   # longest push accepted [m], 0.001..0.5 (the models know 0.1 only)
+    gripper_speed: 0.05      # finger speed of every gripper goal [m/s], 0.001..0.2
+    min_hold_width: 0.005    # a grasp holds something when the fingers stop at least this far apart [m], 0..0.05
+    feedback_period: 0.1     # shortest interval between two feedback messages of a goal [s, node clock], 0..10
+    refusal_log_period: 5.0  # one log line per kind of refusal per this period [s], 0..3600
