@@ -23,4 +23,10 @@ class RefusalLog:
         if last is not None and now - last < self._period:
             return
         self._last[kind] = now
-        (self._logger.warn if warn else self._logger.info)(text)
+        # Two call sites: rclpy refuses one call site logging at two severities ("Logger
+        # severity cannot be changed between calls"), which killed a node at its first info
+        # line after a warning.
+        if warn:
+            self._logger.warn(text)
+        else:
+            self._logger.info(text)
