@@ -72,6 +72,25 @@ def _geometric(segmentation: SegmentationConfig, splitting: SplitConfig, fitting
                           "locally convex clustering + superquadric fit on the table plane")
 
 
+def _learned(table_z: float, num_threads: int | None) -> PerceptionPath:
+    from sqpd_core.perception.dgcnn import load_segmenter  # torch: only for this path
+    from sqpd_core.perception.recognition_net import load_recognizer
+
+    segmenter = load_segmenter(table_z=table_z, num_threads=num_threads)
+    recognizer = load_recognizer(num_threads=num_threads)
+
+    def segment(points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
+        return segmenter.segment(points)
+
+    def recognize(points: np.ndarray, labels: np.ndarray, table_z: float,
+                  rng: np.random.Generator) -> list[FittedSuperquadric]:
+        return recognizer.recognise(points, labels, table_z)
+
+    return PerceptionPath("learned", segment, recognize,
+                          "DGCNN segmentation + recognition network (appendix C.1), shipped "
+                          "weights")
+
+
 def perception_path(name: str, *, table_z: float, seed: int = 0,
                     num_threads: int | None = None) -> PerceptionPath:
     """The path called ``name`` with its default settings.
@@ -88,5 +107,5 @@ def perception_path(name: str, *, table_z: float, seed: int = 0,
     if name == "geometric":
         return _geometric(SegmentationConfig(), SplitConfig(), FitConfig(), table_z, seed)
     if name == "learned":
-        raise ValueError("the learned perception path is not shipped yet")
+        return _learned(table_z, num_threads)
     raise ValueError(f"unknown perception path {name!r}; choose from {PATHS}")
