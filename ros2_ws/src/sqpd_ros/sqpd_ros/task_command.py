@@ -40,6 +40,9 @@ def register_task(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--real-time-factor", type=float, default=0.0,
                    help="sim_bridge's target sim s per wall s; 0 = as fast as it can "
                         "(default 0)")
+    p.add_argument("--camera-rate", type=float, default=2.0,
+                   help="sim_bridge's /points2 rate [Hz of sim time] (default 2; the node's is 5: "
+                        "fewer renders leave more CPU to the rest)")
     p.add_argument("--dynamics-threads", type=int, default=1,
                    help="torch threads of dynamics_server (default 1)")
     p.add_argument("--run-dir", type=Path, default=None,
@@ -57,7 +60,7 @@ def _run_task(args: argparse.Namespace) -> int:
                          planner=args.planner, num_objects=args.num_objects,
                          max_steps=args.max_steps, num_samples=args.num_samples,
                          object_sets=tuple(args.object_sets.split(",")),
-                         real_time_factor=args.real_time_factor,
+                         real_time_factor=args.real_time_factor, camera_rate=args.camera_rate,
                          dynamics_threads=args.dynamics_threads, run_dir=run_dir)
     report = run_trials(config)
     print(f"{report['task']} / {report['planner']}: {report['successes']}/{report['trials']} "

@@ -89,6 +89,7 @@ class TrialConfig:
     num_samples: int = 100  # MPC sequences per step (appendix D.3)
     object_sets: tuple[str, ...] = OBJECT_SETS
     real_time_factor: float = 0.0  # sim_bridge's target; 0 = as fast as the CPU allows
+    camera_rate: float = 2.0  # sim_bridge's /points2 rate [Hz, sim time] (its default: 5)
     dynamics_threads: int = 1  # torch threads of dynamics_server
     run_dir: Path = Path("logs/task")
     graph_timeout: float = 120.0  # [s, wall] for the graph to come up
@@ -153,6 +154,7 @@ def _start_graph(config: TrialConfig, graph: _Graph) -> None:
     """Every node of the run (see the module docstring)."""
     logs = config.run_dir
     graph.start("sim_bridge", {"real_time_factor": config.real_time_factor,
+                               "camera_rate": config.camera_rate,
                                "num_objects": config.objects}, logs)
     for name in ("cloud_preprocessor", "segmentation", "recognition", "push_executor"):
         graph.start(name, {}, logs)
