@@ -105,18 +105,18 @@ def test_singulation_runs_closed_loop_and_cancels(launch, ros) -> None:
     ros.spin_until(lambda: False, 0.5)  # a feedback that trails the result
     result = answer.result
     assert result.reason in REASONS and result.steps <= 1, (result, logs())
-    if result.reason in ("done", "max_steps"):  # a push went through the whole loop
-        assert result.steps == 1 and len(feedback) == 1, (result, logs())
-        fb = feedback[0]
-        assert fb.step == 0 and len(fb.observed_objects) == 2 == len(fb.predicted_objects)
-        assert math.isfinite(fb.best_cost) and fb.chosen_push.distance == pytest.approx(0.10)
-        assert fb.plan_ms > 0 and fb.prediction_ms > 0 and fb.execution_ms > 0
-        assert len(result.final_objects) == 2
-        assert answer.status == (GoalStatus.STATUS_SUCCEEDED if result.reason == "done"
-                                 else GoalStatus.STATUS_ABORTED)
-    else:
-        pytest.fail(f"the run stopped before a push: {result.reason} ({result.message})\n"
-                    f"{logs()}")
+    # One push went through the whole loop (observe, plan, execute, feedback); what ended the
+    # run after it is the task's business (done, the step limit, or e.g. two objects pushed
+    # together that segmentation then sees as one: object_count_changed).
+    assert result.steps == 1 and len(feedback) == 1, (result, logs())
+    fb = feedback[0]
+    assert fb.step == 0 and len(fb.observed_objects) == 2 == len(fb.predicted_objects)
+    assert math.isfinite(fb.best_cost) and fb.chosen_push.distance == pytest.approx(0.10)
+    assert fb.plan_ms > 0 and fb.prediction_ms > 0 and fb.execution_ms > 0
+    assert fb.perception_ms > 0 and fb.collision_ms > 0
+    assert answer.status == (GoalStatus.STATUS_SUCCEEDED if result.reason == "done"
+                             else GoalStatus.STATUS_ABORTED)
+    assert result.success == (result.reason == "done")
 
     # Cancel while the push executes: the run ends canceled, the push goal with it.
     assert ros.call(reset, ResetScene.Request(object_set="known", num_objects=2, seed=seed),
