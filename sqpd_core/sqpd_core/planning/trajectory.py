@@ -19,7 +19,9 @@ move to ``approach_height`` above the grasp, on the vertical through the pre-gra
 straight along hand z into the grasp), then - after the gripper closed, a separate step - ``lift``
 (straight up by ``lift_height``), a second trajectory. The hand keeps the target orientation on
 every line. Both hand orientations that differ by pi about the tool axis are tried (the fingers
-are symmetric), the nominal one first.
+are symmetric): a push takes the nominal one unless it has no plan (as the simulator's push
+primitive does), a grasp the one with the shorter motion (a wrist wound up near its limit
+lifts badly: in the simulator the object slips out).
 
 Timing (joint_trajectory_controller semantics: cubic Hermite through positions and
 velocities, starting from the state at activation, here assumed at rest): every phase starts
@@ -378,6 +380,7 @@ class MotionPlanner:
         q0 = np.asarray(q_start, dtype=np.float64).reshape(1, NUM_JOINTS)
         grasp = hand[:3, 3]
         failure: PlanFailure | None = None
+        best: ArmTrajectory | None = None
         for flipped in (False, True):
             R = hand[:3, :3].copy()
             if flipped:
@@ -396,11 +399,14 @@ class MotionPlanner:
                     points.append(_line(a[None], b[None], n)[0])
                     phases.append(_Phase(name, n, np.array([length / n]), speed))
             planned = self._plan(R[None], np.concatenate(points)[None], phases, q0, None)[0]
-            if isinstance(planned, ArmTrajectory):
-                return _split(planned, planned.phases.index("lift"))
-            failure = failure or planned
-        assert failure is not None
-        return failure
+            if isinstance(planned, PlanFailure):
+                failure = failure or planned
+            elif best is None or planned.duration < best.duration:
+                best = planned
+        if best is None:
+            assert failure is not None
+            return failure
+        return _split(best, best.phases.index("lift"))
 
     def _grasp_input_error(self, hand: np.ndarray, q_start: np.ndarray,
                            approach_distance: float, lift_height: float) -> str:
