@@ -14,6 +14,7 @@ from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, CellGeometry
 from sqpd_core.kinematics import ARM_IDS, FRANKA_LIMITS, arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik_batch
 from sqpd_core.planning.gripper import GripperModel, PushToolConfig, push_hand_poses
+from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
 from sqpd_core.planning.trajectory import (
     PUSH_PHASES,
     ArmTrajectory,
@@ -300,3 +301,17 @@ def test_config_is_validated() -> None:
         MotionConfig(velocity_scale=1.5)
     with pytest.raises(ValueError, match="limit_margin"):
         MotionConfig(limit_margin=-0.1)
+
+
+def test_an_fr3_push_uses_the_fr3_names_and_limits() -> None:
+    """The same push for the FR3: its joint names, within its (different) limits, passing
+    its envelope; the capture pose is valid for both arms."""
+    plan = MotionPlanner(MotionConfig(arm_id="fr3")).push(
+        np.array([0.45, 0.05, CELL.table_z + 0.03]), 0.7, 0.1, CAPTURE, CAPTURE)
+    assert isinstance(plan, ArmTrajectory), plan
+    assert plan.joint_names == arm_model("fr3").joint_names
+    limits = FRANKA_LIMITS["fr3"]
+    assert np.all(plan.positions >= limits.lower) and np.all(plan.positions <= limits.upper)
+    assert SafetyEnvelope(SafetyConfig(arm_id="fr3")).check(plan) is None
+    assert SafetyEnvelope(SafetyConfig(arm_id="panda")).check(plan).startswith(
+        "structure: joint names")
