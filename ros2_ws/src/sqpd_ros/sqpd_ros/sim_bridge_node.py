@@ -18,7 +18,8 @@ Time: the bridge is the cell's clock. Every tick it publishes its simulated time
 step since the world was created; a scene reset steps the settling, so it only moves forward) on
 ``/clock`` (rosgraph_msgs/Clock), before the tick's other messages. The tick timer runs on the
 steady (wall) clock, ``real_time_factor`` simulated seconds per wall second (1 = real time, the
-default; 0 = as fast as the CPU allows), never on the ROS clock, which with ``use_sim_time``
+default; 0 = as fast as the CPU allows; a late timer call catches up at most ``MAX_CATCH_UP``
+ticks, a longer lag is dropped), never on the ROS clock, which with ``use_sim_time``
 would wait for the bridge's own /clock. With ``use_sim_time: true`` (rclpy's built-in parameter,
 which every node of the graph then gets) every stamp the bridge publishes is that simulated time,
 exactly the /clock value of its tick; with the default ``false`` the stamps are the node clock's
@@ -27,6 +28,7 @@ exactly the /clock value of its tick; with the default ``false`` the stamps are 
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from functools import partial
 
@@ -59,6 +61,8 @@ from sqpd_ros.sim_gripper import GripperMotion, Outcome, goal_error
 
 CAMERA_FRAME = "depth_camera_link"
 SENSOR_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # like the K4A driver
+#: Most ticks one late timer call catches up (see _Pace).
+MAX_CATCH_UP = 30
 #: What the hand_to_camera parameter must be.
 MOUNT_CONSTRAINTS = "7 finite numbers x y z qx qy qz qw with a unit quaternion (norm 1 +- 1e-3)"
 
@@ -136,7 +140,8 @@ class SimBridge(Node):
                                      goal_callback=self._on_gripper_goal,
                                      cancel_callback=lambda _: CancelResponse.ACCEPT)
         period = 0.0 if real_time_factor == 0.0 else 1.0 / (tick_rate * real_time_factor)
-        self.create_timer(period, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._pace = _Pace(period)
+        self.create_timer(period, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         pace = ("as fast as the CPU allows" if real_time_factor == 0.0
                 else f"every {1e3 * period:.1f} ms of wall time")
         self.get_logger().info(
@@ -152,6 +157,10 @@ class SimBridge(Node):
         super().destroy_node()
 
     # ---------------------------------------------------------------- callbacks
+    def _on_timer(self) -> None:
+        for _ in range(self._pace.due(time.monotonic())):
+            self._on_tick()
+
     def _on_tick(self) -> None:
         goal = self._gripper_goal
         robot = self._world.robot
@@ -261,6 +270,32 @@ class SimBridge(Node):
          Outcome.CANCELED: goal_handle.canceled}[outcome]()
         return MoveGripper.Result(success=outcome is Outcome.SUCCEEDED, message=motion.message,
                                   width=motion.final_width)
+
+
+class _Pace:
+    """How many ticks a timer call runs so that ticks keep to one per ``period`` of wall time.
+
+    A call that comes late (a slow render, a loaded machine) runs the ticks that are due, at
+    most :data:`MAX_CATCH_UP`; a longer delay is dropped (the pace restarts), never run as a
+    burst. Period 0 (as fast as the CPU allows): one tick per call.
+    """
+
+    def __init__(self, period: float) -> None:
+        self._period = period
+        self._start: float | None = None  # wall time [s] the pace counts from
+        self._ticks = 0  # ticks run since then
+
+    def due(self, now: float) -> int:
+        """Ticks to run at wall time ``now`` [s, steady clock]."""
+        if self._period == 0.0:
+            return 1
+        if self._start is None:
+            self._start = now
+        due = int((now - self._start) / self._period) + 1 - self._ticks
+        if due > MAX_CATCH_UP:
+            self._start, self._ticks, due = now, 0, 1
+        self._ticks += max(due, 0)
+        return max(due, 0)
 
 
 def _pose7(T: np.ndarray) -> list[float]:
