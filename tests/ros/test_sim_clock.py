@@ -69,3 +69,16 @@ def test_flat_out_and_system_clock_stamps(launch, ros) -> None:
     assert states and abs(states[-1] - now) < 30.0, (states[-1], now)
     assert clock[-1][1] < 3600.0
     assert "stamps from the system clock" in proc.log()
+
+
+def test_pace_catches_up_late_calls_but_never_bursts() -> None:
+    from sqpd_ros.sim_bridge_node import MAX_CATCH_UP, _Pace
+
+    pace = _Pace(0.01)
+    assert [pace.due(t) for t in (0.0, 0.0101, 0.0202)] == [1, 1, 1]
+    assert pace.due(0.0505) == 3  # a late call runs the ticks that are due
+    assert pace.due(0.051) == 0  # an early one none
+    assert pace.due(0.06 + 0.01 * (MAX_CATCH_UP + 1)) == 1  # a long lag restarts the pace
+    assert pace.due(0.07 + 0.01 * (MAX_CATCH_UP + 1) + 1e-4) == 1
+    flat_out = _Pace(0.0)
+    assert [flat_out.due(t) for t in (0.0, 0.0, 5.0)] == [1, 1, 1]

@@ -8,9 +8,11 @@ reason). Then, up to ``max_steps`` pushes:
 1. wait for a fresh ``/sqpd/objects``: stamped after the goal started, or ``observation_delay``
    after the last push ended (node clock: sim time under ``use_sim_time``); none within
    ``perception_timeout`` -> ``perception_timeout``. Objects are put in tracked order
-   (:mod:`sqpd_ros.task_goal`); an observation with another object count is skipped, more than
-   ``perception_retries`` in a row -> ``object_count_changed``; an object centre outside the
-   workspace -> ``object_left_workspace``;
+   (:mod:`sqpd_ros.task_goal`); an observation with another object count than the first is
+   skipped, more than ``perception_retries`` in a row -> ``object_count_changed``, except in
+   the tasks that need no identities (singulation, moving without target_ids), which plan on it
+   as it is (objects pushed together and seen as one may come apart again) but never count it
+   as done; an object centre outside the workspace -> ``object_left_workspace``;
 2. ``task_done`` on the observed state -> ``done`` (grasping: then the grasp of
    :class:`~sqpd_core.planning.grasp.GraspPlanner` is executed on ``/sqpd/execute_grasp``,
    ``grasp_failed`` if it fails); after ``max_steps`` pushes -> ``max_steps`` (a failure);
@@ -57,7 +59,7 @@ from sqpd_core.dynamics.registry import create_backend
 from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
 from sqpd_core.geometry import pose_from_pos_quat, pose_to_pos_quat
 from sqpd_core.kinematics import ARM_IDS, arm_model
-from sqpd_core.planning.costs import GRASP_TASKS, Task, objects_on_table, task_done
+from sqpd_core.planning.costs import GRASP_TASKS, Task, TaskKind, objects_on_table, task_done
 from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
 from sqpd_core.planning.gripper import Scene
 from sqpd_core.planning.mpc import MPCConfig, MPCResult, plan_push
@@ -117,8 +119,16 @@ class _Tracked:
     """The run's state between steps: the task, the expected object count and positions."""
 
     task: Task
-    count: int
+    count: int  # objects in the first observation
     reference_xy: np.ndarray  # (N, 2) float64 where the tracked objects are expected [m]
+
+    @property
+    def identity_free(self) -> bool:
+        """Whether the task needs no object identities: singulation, moving without targets
+        (each object to its nearest goal). Such a run plans on an observation with another
+        object count too (two objects pushed together that segmentation sees as one)."""
+        return (self.task.kind is TaskKind.SINGULATION
+                or (self.task.kind is TaskKind.MOVING and not self.task.labelled))
 
 
 class MPCPlanner(Node):
@@ -239,7 +249,8 @@ class MPCPlanner(Node):
                 msg = await self._observe(handle, after, tracked)
                 objects, tracked, observed = self._tracked_scene(spec, msg, tracked)
                 perception_ms = 1e3 * (time.perf_counter() - t0)
-                if await self._done(handle, tracked.task, objects):
+                if (objects.num_objects == tracked.count
+                        and await self._done(handle, tracked.task, objects)):
                     return self._finish(handle, None, steps, observed)
                 if steps >= spec.max_steps:
                     raise _RunEnded("max_steps", f"not done after {steps} pushes")
@@ -276,7 +287,7 @@ class MPCPlanner(Node):
             msg = self._fresh(after)
             if not msg.objects:
                 raise _RunEnded("no_objects", "recognition sees no objects")
-            if tracked is None or len(msg.objects) == tracked.count:
+            if tracked is None or tracked.identity_free or len(msg.objects) == tracked.count:
                 return msg
             count = tracked.count
             after = _stamp_ns(msg)
@@ -302,6 +313,8 @@ class MPCPlanner(Node):
             except GoalError as err:
                 raise _RunEnded("invalid_goal", str(err)) from None
             tracked = _Tracked(task, len(order), a["positions"][order, :2])
+        elif len(a["ids"]) != len(tracked.reference_xy):  # identity-free: as it is
+            order = np.arange(len(a["ids"]))
         else:
             order = associate(a["positions"][:, :2], tracked.reference_xy)
         poses = pose_from_pos_quat(a["positions"][order], a["quaternions"][order])
