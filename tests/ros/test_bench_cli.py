@@ -1,4 +1,5 @@
-"""``sqpd bench`` end to end (static backend: the figures' structure, not their values)."""
+"""``sqpd bench`` end to end (static backend: the figures' structure, not their values), with a
+short load run of 4 concurrent clients: every request sent is answered, none lost."""
 
 from __future__ import annotations
 
@@ -12,11 +13,12 @@ import pytest
 pytestmark = pytest.mark.ros
 
 
-def test_bench_writes_service_and_inprocess_percentiles(tmp_path: Path) -> None:
+def test_bench_writes_service_and_inprocess_percentiles_and_the_load(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
-    subprocess.run([sys.executable, "-m", "sqpd_core.cli", "bench", "--backend", "static",
-                    "--calls", "3", "--json", str(out)], check=True, timeout=180,
-                   capture_output=True)
+    run = subprocess.run([sys.executable, "-m", "sqpd_core.cli", "bench", "--backend", "static",
+                          "--calls", "3", "--clients", "4", "--duration", "5",
+                          "--json", str(out)], timeout=300, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
     full = json.loads(out.read_text())
     assert len(full["runs"]) == 1 and full["runs"][0]["settings"] == {}  # not a learned backend
     report = full["predict_push"]
@@ -25,9 +27,24 @@ def test_bench_writes_service_and_inprocess_percentiles(tmp_path: Path) -> None:
     for case in report.values():
         assert 0 < case["inprocess_p50_ms"] <= case["inprocess_p99_ms"]
         assert 0 < case["service_p50_ms"] <= case["service_p99_ms"]
+    load = full["load"]
+    assert {"clients", "duration_s", "sent", "answered", "failed", "lost", "p50_ms",
+            "p99_ms"} <= set(load)
+    assert (load["clients"], load["duration_s"]) == (4, 5.0) and "heavy" not in load
+    assert load["sent"] == load["answered"] > 4 and load["lost"] == load["failed"] == 0
+    assert len(load["answered_per_client"]) == 4 and min(load["answered_per_client"]) > 0
+    assert 0 < load["p50_ms"] <= load["p99_ms"] <= load["max_ms"]
+    assert "| 4 | K300_H1_N4 |" in run.stdout  # the load table
 
 
 def test_bench_refuses_a_malformed_setting() -> None:
     result = subprocess.run([sys.executable, "-m", "sqpd_core.cli", "bench", "--setting",
                              "float16:2"], timeout=60, capture_output=True, text=True)
     assert result.returncode == 2 and "PRECISION:THREADS[:DEVICE]" in result.stderr
+
+
+def test_bench_refuses_heavy_clients_without_load_clients() -> None:
+    result = subprocess.run([sys.executable, "-m", "sqpd_core.cli", "bench", "--backend",
+                             "static", "--heavy", "1"], timeout=60, capture_output=True,
+                            text=True)
+    assert result.returncode != 0 and "--heavy needs --clients" in result.stderr

@@ -9,6 +9,11 @@ PredictPush contract), in one of two frames:
   [m]. The push starts ``standoff`` behind the object's centre along the push direction, i.e. at
   centre_xy − standoff · (cos yaw, sin yaw), at height table_z + height. The centre is that of the
   *predicted* object at that step, so a sequence can keep pushing an object that has moved.
+
+The compute a request asks for is measured in object-steps, K*H*N (one object of one sequence
+advanced by one push). :func:`parse_request` refuses a request above a budget of them, and
+:func:`split_request` cuts an accepted one into slices of whole sequences (sequences are
+independent), so a server can interleave the slices of several requests.
 """
 
 from __future__ import annotations
@@ -58,6 +63,11 @@ class PredictRequest:
     def horizon(self) -> int:
         return int(self.actions.shape[1])
 
+    @property
+    def work(self) -> int:
+        """K*H*N: object-steps this request asks the model for."""
+        return self.num_sequences * self.horizon * self.objects.num_objects
+
 
 def parse_request(
     positions: np.ndarray,
@@ -72,6 +82,7 @@ def parse_request(
     table_z: float,
     max_objects: int,
     max_rows: int,
+    max_work: int | None = None,
 ) -> PredictRequest:
     """Validate the fields of a PredictPush request and build a :class:`PredictRequest`.
 
@@ -86,6 +97,7 @@ def parse_request(
         table_z: table top height of the scene, base frame [m] (the server's cell geometry).
         max_objects: largest N accepted.
         max_rows: largest K*H accepted (bounds memory and compute per call).
+        max_work: the compute budget: largest K*H*N (object-steps) accepted; None = no budget.
 
     Raises:
         RequestError: with a message naming the offending field and value.
@@ -100,7 +112,13 @@ def parse_request(
     poses = pose_from_pos_quat(positions, quaternions / norms[:, None])
     objects = ObjectSet(poses=poses, sizes=sizes.astype(np.float64), e1=e1.astype(np.float64),
                         e2=e2.astype(np.float64), table_z=float(table_z))
-    return PredictRequest(objects=objects, actions=table, frame=frame)
+    request = PredictRequest(objects=objects, actions=table, frame=frame)
+    if max_work is not None and request.work > max_work:
+        raise RequestError(
+            f"K*H*N = {request.num_sequences}*{request.horizon}*{n} = {request.work} "
+            f"object-steps exceed the compute budget max_work = {max_work}; send fewer "
+            "sequences per request")
+    return request
 
 
 def _check_objects(
@@ -176,6 +194,23 @@ def _parse_actions(
                 f"actions row {int(np.argmax(bad))}: height and standoff must be >= 0 [m]"
             )
     return frame, table
+
+
+def split_request(request: PredictRequest, slice_work: int) -> list[PredictRequest]:
+    """Cut ``request`` into consecutive slices of whole sequences, each of at most
+    ``slice_work`` object-steps (at least one sequence per slice, however long).
+
+    The rollouts of the slices, concatenated along K in order, are the rollout of ``request``
+    (sequences do not interact; a batched backend may differ in the last bits of float
+    rounding with the batch size).
+    """
+    if slice_work < 1:
+        raise ValueError(f"slice_work must be >= 1, got {slice_work}")
+    per_sequence = request.horizon * request.objects.num_objects
+    step = max(1, slice_work // per_sequence)
+    return [PredictRequest(objects=request.objects, actions=request.actions[k:k + step],
+                           frame=request.frame)
+            for k in range(0, request.num_sequences, step)]
 
 
 def resolve_pushes(

@@ -14,7 +14,7 @@ dynamics_server:
     max_objects: 16          # largest scene accepted per request (N), 1..64
     max_action_rows: 20000   # largest K*H accepted per request, 1..1000000
     max_work: 30000          # compute budget: largest K*H*N (object-steps) per request, 1..1e8; above: refused
-    slice_work: 4000         # object-steps per compute slice, 1..1e8; requests take turns slice by slice
+    slice_work: 1500         # object-steps per compute slice, 1..1e8; requests take turns slice by slice
     max_pending: 16          # most requests queued or computing, 1..1024; more are refused as busy
 
 sim_bridge:
