@@ -132,6 +132,9 @@ def _register_train_perception(which: argparse._SubParsersAction) -> None:
                        help=f"points per network input (default {points[network]})")
         t.add_argument("--epochs", type=int, default=default.epochs,
                        help=f"passes over the training split (default {default.epochs})")
+        t.add_argument("--max-steps", type=int, default=None,
+                       help="end the schedule (the cosine runs over it) after this many steps "
+                            "if fewer than --epochs give; may change on resume")
         t.add_argument("--batch-size", type=int, default=batch[network],
                        help=f"clouds (segmentation) or objects (recognition) per step "
                             f"(default {batch[network]})")
@@ -161,7 +164,8 @@ def _run_train_perception(args: argparse.Namespace) -> int:
     from sqpd_core.perception.training_loop import LoopConfig, TrainingTask, train_task
     from sqpd_core.provenance import run_record
 
-    config = LoopConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+    config = LoopConfig(epochs=args.epochs, max_steps=args.max_steps,
+                        batch_size=args.batch_size, lr=args.lr,
                         seed=args.seed, max_minutes=args.max_minutes,
                         checkpoint_every=args.checkpoint_every, threads=args.threads)
     build = (build_segmentation_task if args.network == "segmentation"

@@ -46,6 +46,7 @@ SURFACE_CACHE_POINTS = 2048  # body-frame points sampled once per distinct true 
 SURFACE_POINTS = 512  # true surface points per sample and step (appendix C.1, n_g)
 SURFACE_SEED = 0  # of the cached true surfaces
 CHAMFER_POINTS = 500  # per surface, validation
+CHAMFER_RESOLUTION = 8  # proposal mesh of those samples (speed only: 5 ms instead of 60 ms)
 
 
 @dataclass(frozen=True)
@@ -75,7 +76,10 @@ class ObjectSamples:
         paths = tuple_paths(directory)
         if limit is not None:
             paths = paths[::max(len(paths) // limit, 1)][:limit]
-        clouds, labels, table_z, rows = [], [], [], []
+        clouds: list[np.ndarray] = []
+        labels: list[np.ndarray] = []
+        table_z: list[float] = []
+        rows: list[tuple[Any, ...]] = []
         for path in tqdm(paths, desc=f"load {Path(directory).name}", disable=not progress,
                          mininterval=10.0):
             item = load_tuple(path)
@@ -103,12 +107,13 @@ def surface_cache(samples: ObjectSamples) -> tuple[dict[tuple[float, ...], int],
     (U, SURFACE_CACHE_POINTS, 3) float64 [m] array."""
     rng = np.random.default_rng(SURFACE_SEED)
     keys: dict[tuple[float, ...], int] = {}
-    surfaces = []
+    surfaces: list[np.ndarray] = []
     for sizes, exponents in zip(samples.sizes, samples.exponents, strict=True):
         key = _shape_key(sizes, exponents)
         if key not in keys:
             keys[key] = len(surfaces)
-            surfaces.append(sample_surface(sizes, *exponents, SURFACE_CACHE_POINTS, rng))
+            surfaces.append(sample_surface(sizes, exponents[0], exponents[1],
+                                           SURFACE_CACHE_POINTS, rng))
     return keys, np.stack(surfaces)
 
 
@@ -135,9 +140,11 @@ class RecognitionTask:
     def num_train(self) -> int:
         return len(self.train.scene)
 
-    @property
-    def num_val(self) -> int:
-        return len(self.val.clouds.clouds)
+    def counts(self) -> dict[str, int]:
+        return {"num_train_tuples": len(self.train.clouds.clouds),
+                "num_val_tuples": len(self.val.clouds.clouds),
+                "num_train_samples": len(self.train.scene),
+                "num_val_samples": len(self.val.scene)}
 
     def loss(self, indices: np.ndarray, rng: np.random.Generator) -> torch.Tensor:
         inputs, targets = [], []
@@ -167,7 +174,7 @@ class RecognitionTask:
 
     def payload(self, provenance: Mapping[str, Any]) -> dict[str, Any]:
         return recognition_payload(self.net, self.inputs,
-                                   provenance | {"noise_std": self.noise_std})
+                                   {**provenance, "noise_std": self.noise_std})
 
 
 def recognition_scores(recognizer: LearnedRecognizer, samples: ObjectSamples
@@ -185,9 +192,11 @@ def recognition_scores(recognizer: LearnedRecognizer, samples: ObjectSamples
         for row, fit in zip(rows[np.argsort(samples.label[rows])], fits, strict=True):
             position.append(position_error(fit.pose, samples.poses[row]))
             chamfer.append(chamfer_distance(
-                sample_surface(fit.sizes, fit.e1, fit.e2, CHAMFER_POINTS, rng, pose=fit.pose),
-                sample_surface(samples.sizes[row], *samples.exponents[row], CHAMFER_POINTS,
-                               rng, pose=samples.poses[row])))
+                sample_surface(fit.sizes, fit.e1, fit.e2, CHAMFER_POINTS, rng, pose=fit.pose,
+                               resolution=CHAMFER_RESOLUTION),
+                sample_surface(samples.sizes[row], samples.exponents[row, 0],
+                               samples.exponents[row, 1], CHAMFER_POINTS, rng,
+                               pose=samples.poses[row], resolution=CHAMFER_RESOLUTION)))
             right.append(int(fit.shape_class) == int(samples.shape_class[row]))
     return {"val_position_cm": 100 * float(np.mean(position)),
             "val_chamfer_cm": 100 * float(np.mean(chamfer)),

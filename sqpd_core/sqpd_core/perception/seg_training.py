@@ -97,9 +97,10 @@ class SegmentationTask:
     def num_train(self) -> int:
         return len(self.train.clouds)
 
-    @property
-    def num_val(self) -> int:
-        return len(self.val.clouds)
+    def counts(self) -> dict[str, int]:
+        train, val = len(self.train.clouds), len(self.val.clouds)
+        return {"num_train_tuples": train, "num_val_tuples": val, "num_train_samples": train,
+                "num_val_samples": val}
 
     def loss(self, indices: np.ndarray, rng: np.random.Generator) -> torch.Tensor:
         inputs, labels = [], []
@@ -125,8 +126,8 @@ class SegmentationTask:
         return {"val_miou": float(np.mean(miou)), "val_count_accuracy": float(np.mean(count))}
 
     def payload(self, provenance: Mapping[str, Any]) -> dict[str, Any]:
-        return segmentation_payload(self.net, provenance | {"points": self.points,
-                                                            "noise_std": self.noise_std})
+        return segmentation_payload(self.net, {**provenance, "points": self.points,
+                                               "noise_std": self.noise_std})
 
 
 def build_segmentation_task(train_dir: Path, val_dir: Path, *, points: int, val_limit: int,

@@ -1,7 +1,8 @@
 """The training loop shared by the learned perception networks (segmentation, recognition).
 
 A step-based loop with a wall-time budget, because these networks are trained at reduced scale on
-a CPU: Adam with a cosine learning rate over ``epochs`` passes of the training split, batches
+a CPU: Adam with a cosine learning rate over ``epochs`` passes of the training split (or over
+``max_steps`` steps, if fewer), batches
 from a seeded permutation per epoch (so a step's batch depends only on the seed and the step
 number), and every ``checkpoint_every`` steps a validation, ``last.pt`` (weights, optimiser,
 step, history: re-running the same command resumes there) and ``best.pt`` (the best validation
@@ -32,7 +33,7 @@ BEST_CHECKPOINT = "best.pt"
 LAST_CHECKPOINT = "last.pt"
 LOG_FILE = "train_log.json"
 # Config fields that may change when a run is resumed (they do not change a step's result).
-_RESUMABLE_CHANGES = {"epochs", "max_minutes", "threads", "checkpoint_every"}
+_RESUMABLE_CHANGES = {"epochs", "max_steps", "max_minutes", "threads", "checkpoint_every"}
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,7 @@ class LoopConfig:
     """Optimisation schedule and budget of one training run."""
 
     epochs: int = 2  # passes over the training split
+    max_steps: int | None = None  # end the schedule after this many steps if fewer
     batch_size: int = 8  # samples per step
     lr: float = 1e-3  # Adam peak learning rate (cosine to 0 over all steps)
     seed: int = 1
@@ -55,6 +57,8 @@ class LoopConfig:
             raise ValueError(f"lr must be finite and > 0, got {self.lr}")
         if not self.max_minutes > 0:
             raise ValueError(f"max_minutes must be > 0 [min], got {self.max_minutes}")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
         if self.threads is not None and self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
 
@@ -62,10 +66,23 @@ class LoopConfig:
 class TrainingTask(Protocol):
     """What the loop trains: a network, its loss on a batch and its validation."""
 
-    net: torch.nn.Module
-    num_train: int  # training samples
     score_name: str  # the validation figure best.pt is chosen on
     higher_is_better: bool
+
+    @property
+    def net(self) -> torch.nn.Module:
+        """The network being trained."""
+        ...
+
+    @property
+    def num_train(self) -> int:
+        """Training samples."""
+        ...
+
+    def counts(self) -> dict[str, int]:
+        """Tuples and samples of both splits (``num_train_tuples``, ``num_val_tuples``,
+        ``num_train_samples``, ``num_val_samples``), for the provenance."""
+        ...
 
     def loss(self, indices: np.ndarray, rng: np.random.Generator) -> torch.Tensor:
         """Training loss of the samples ``indices`` (augmentation drawn from ``rng``)."""
@@ -92,7 +109,8 @@ def train_task(task: TrainingTask, config: LoopConfig, out_dir: Path,
         provenance: the run record (command, data, seed, ...); stored in every checkpoint and
             the log, with the loop config added.
         resume: continue from ``out_dir/last.pt`` if present (same config but for epochs,
-            budget, threads and checkpoint interval).
+            max_steps, budget, threads and checkpoint interval; a changed schedule length
+            changes the learning rate of the remaining steps).
         progress: a tqdm bar on stderr.
 
     Returns:
@@ -125,7 +143,8 @@ def train_task(task: TrainingTask, config: LoopConfig, out_dir: Path,
 
 
 def _total_steps(task: TrainingTask, config: LoopConfig) -> int:
-    return config.epochs * max(task.num_train // config.batch_size, 1)
+    total = config.epochs * max(task.num_train // config.batch_size, 1)
+    return total if config.max_steps is None else min(total, config.max_steps)
 
 
 def _load_or_start(task: TrainingTask, config: LoopConfig, last: Path | None
