@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sqpd_core.perception.fitting import FitConfig, FittedSuperquadric, fit_objects
-from sqpd_core.perception.segmentation import SegmentationConfig, segment_cloud
-from sqpd_core.perception.splitting import SplitConfig, join_pieces, split_merged
+from sqpd_core.perception.segmentation import GeometricSegmenter, SegmentationConfig
+from sqpd_core.perception.splitting import SplitConfig
 
 #: (points (M, 3) [m] base frame, labels (M,), table_z [m], rng) -> the recognised objects.
 Recognizer = Callable[[np.ndarray, np.ndarray, float, np.random.Generator],
@@ -59,17 +59,16 @@ class PerceptionPath:
 def _geometric(segmentation: SegmentationConfig, splitting: SplitConfig, fitting: FitConfig,
                table_z: float, seed: int) -> PerceptionPath:
     def segment(points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
-        rng = np.random.default_rng(seed)
-        labels = join_pieces(points, segment_cloud(points, viewpoint, segmentation), table_z,
-                             fitting, splitting, rng)
-        return split_merged(points, labels, table_z, fitting, splitting, rng)
+        return GeometricSegmenter(segmentation, viewpoint, table_z, splitting, fitting,
+                                  seed).segment(points)
 
     def recognize(points: np.ndarray, labels: np.ndarray, table_z: float,
                   rng: np.random.Generator) -> list[FittedSuperquadric]:
         return fit_objects(points, labels, table_z, fitting, rng)
 
     return PerceptionPath("geometric", segment, recognize,
-                          "locally convex clustering + superquadric fit on the table plane")
+                          "locally convex clustering, join / split by fit error, superquadric "
+                          "fit on the table plane")
 
 
 def _learned(table_z: float, num_threads: int | None) -> PerceptionPath:

@@ -29,19 +29,25 @@ plane that minimises the parts' extruded convex hulls was tried first and did wo
 on 100 of the clouds): a tall cylinder seen only from its side is a curved shell whose hull
 halves are much smaller than the whole, so single objects were split.
 
-:class:`Segmenter` is the interface a learned segmenter (e.g. DGCNN) implements as well.
+:class:`GeometricSegmenter` adds the join / split by superquadric fit error of
+:mod:`~sqpd_core.perception.splitting` (two objects of one height that touch have no concave
+crease). :class:`Segmenter` is the interface the learned segmenter (DGCNN) implements as well.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+from sqpd_core.cell import CellGeometry
+from sqpd_core.perception.fitting import FitConfig
+from sqpd_core.perception.splitting import SplitConfig, join_pieces, split_merged
 
 
 class Segmenter(Protocol):
@@ -176,16 +182,30 @@ def _segment_unique(points: np.ndarray, viewpoint: np.ndarray, config: Segmentat
 
 @dataclass(frozen=True, eq=False)
 class GeometricSegmenter:
-    """:class:`Segmenter` by :func:`segment_cloud` for a fixed camera position.
+    """:class:`Segmenter` without training, for a fixed camera position: :func:`segment_cloud`,
+    then segments that one superquadric fits badly are joined or split
+    (:func:`~sqpd_core.perception.splitting.join_pieces`,
+    :func:`~sqpd_core.perception.splitting.split_merged`).
 
     Attributes:
         config: clustering settings.
         viewpoint: (3,) float64, base frame [m], the camera position of the captures.
+        table_z: table height [m] the objects rest on (base frame).
+        split: when segments are joined or split.
+        fit: the superquadric fit that judges them.
+        seed: seeds the join / split draws, the same for every cloud.
     """
 
     config: SegmentationConfig
     viewpoint: np.ndarray
+    table_z: float = CellGeometry.table_z
+    split: SplitConfig = field(default_factory=SplitConfig)
+    fit: FitConfig = field(default_factory=FitConfig)
+    seed: int = 0
 
     def segment(self, points: np.ndarray) -> np.ndarray:
-        """(M,) uint32 labels of (M, 3) base-frame points [m]; see :func:`segment_cloud`."""
-        return segment_cloud(points, self.viewpoint, self.config)
+        """(M,) uint32 labels of (M, 3) base-frame points [m] (0 = none, 1..K by first point)."""
+        rng = np.random.default_rng(self.seed)
+        labels = join_pieces(points, segment_cloud(points, self.viewpoint, self.config),
+                             self.table_z, self.fit, self.split, rng)
+        return split_merged(points, labels, self.table_z, self.fit, self.split, rng)

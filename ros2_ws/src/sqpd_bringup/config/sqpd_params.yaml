@@ -55,7 +55,7 @@ segmentation:
     arm_id: panda            # panda | fr3: every /sqpd/scene_cloud must be in <arm_id>_link0
     method: geometric        # geometric (locally convex connected patches, no training) | learned (DGCNN)
     checkpoint: ""           # learned method's weights; "" = the ones shipped in sqpd_core/assets
-    table_z: 0.243           # table top height, base frame [m], -1.0..1.5: learned heights from it
+    table_z: 0.243           # table top height, base frame [m], -1.0..1.5: both methods rest objects on it
     num_threads: 1           # torch threads of the learned method, 0..256; 0 = every usable CPU
     # Camera position in the base frame x y z [m] the normals are oriented to; roughly is enough
     # (default: the simulated cell's capture pose; on the real cell, the capture pose's camera).
@@ -91,6 +91,7 @@ mpc_planner:
     prediction_timeout: 30.0  # a PredictPush request unanswered this long is sent again [s, wall]
     server_timeout: 30.0     # longest wait for a service / action server to appear [s, wall]
     execution_timeout: 300.0  # longest wait for a push or grasp result [s, wall], 1..36000
+    push_heights: 2          # push heights sampled, 0.048 m apart from the table: 2 = 0 and 4.8 cm, 1..5
     prediction_attempts: 3   # PredictPush requests before a run fails (dynamics_unavailable), 1..100
     perception_retries: 3    # observations in a row with another object count before a run fails
     max_execution_failures: 3  # failed pushes in a row before a run fails (execution_failed), 1..100

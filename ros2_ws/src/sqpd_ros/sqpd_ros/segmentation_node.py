@@ -7,12 +7,13 @@ Segmenter` -> PointCloud2 with the same header and points plus a ``label`` UINT3
 numbered anew in every cloud). An empty scene cloud (width 0, no objects) gives an empty
 segmented cloud, so the chain reports "no objects" instead of going silent.
 
-``method``: ``geometric`` (locally convex connected patches, no training) or ``learned`` (the
-DGCNN of appendix C.1, :class:`sqpd_core.perception.dgcnn.LearnedSegmenter`, with the weights of
-``checkpoint``, '' = the shipped ones; it measures heights from ``table_z``). The geometric
-segmenter orients its normals towards the camera; the scene cloud does not carry the camera pose,
-so its position is the ``viewpoint`` parameter (the segmenter only needs it roughly: (0.3, 0,
-1.2) gives the same mIoU in the simulated cell as the true position).
+``method``: ``geometric`` (locally convex connected patches, joined or split by superquadric
+fit error, no training: :class:`sqpd_core.perception.segmentation.GeometricSegmenter`) or
+``learned`` (the DGCNN of appendix C.1, :class:`sqpd_core.perception.dgcnn.LearnedSegmenter`,
+with the weights of ``checkpoint``, '' = the shipped ones). Both rest objects on ``table_z``.
+The geometric segmenter orients its normals towards the camera; the scene cloud does not carry
+the camera pose, so its position is the ``viewpoint`` parameter (the segmenter only needs it
+roughly: (0.3, 0, 1.2) gives the same mIoU in the simulated cell as the true position).
 
 Latest wins: the scene cloud is read with depth 1, so a cloud that arrives while one is being
 segmented replaces any older waiting one. A cloud the node cannot use is refused with a logged
@@ -68,7 +69,8 @@ class Segmentation(Node):
                            constraints="'' or an existing segmentation checkpoint; '' for "
                            "method geometric")
         table_z = param("table_z", CellGeometry.table_z, "table top height in the base frame "
-                        "[m]; the learned method measures heights from it",
+                        "[m]; the learned method measures heights from it, the geometric one "
+                        "fits superquadrics resting on it to join or split segments",
                         bounds=TABLE_Z_BOUNDS)
         threads = param("num_threads", 1, "torch threads of the learned method; 0 = every CPU "
                         "this process may use", bounds=(0, 256))
@@ -114,7 +116,7 @@ def _create_segmenter(node: Node, method: str, checkpoint: str, table_z: float, 
         if checkpoint:
             raise ParameterError(node, "checkpoint", checkpoint,
                                  "'' (method 'geometric' takes no checkpoint)")
-        return GeometricSegmenter(SegmentationConfig(), viewpoint)
+        return GeometricSegmenter(SegmentationConfig(), viewpoint, table_z)
     if checkpoint and not Path(checkpoint).is_file():
         raise ParameterError(node, "checkpoint", checkpoint,
                              "'' (the shipped one) or an existing file")
