@@ -16,6 +16,7 @@ from sqpd_ros.conversions import superquadric_msg
 pytestmark = pytest.mark.ros
 
 MAX_ROWS = 5000  # the server is started with this max_action_rows
+MAX_WORK = 2000  # ... and this compute budget (K*H*N); every valid request here is below it
 
 
 def _valid(rng: np.random.Generator) -> PredictPush.Request:
@@ -86,6 +87,21 @@ def _corrupt(request: PredictPush.Request, kind: str, rng: np.random.Generator) 
         request.horizon = 1
         request.actions = np.zeros(4 * (MAX_ROWS + int(rng.integers(1, 10**5))))
         return "K*H"
+    if kind == "over_budget":  # K*H within max_action_rows, K*H*N above max_work
+        n = len(request.objects)
+        rows = int(rng.integers(MAX_WORK // n + 1, MAX_ROWS + 1))
+        request.horizon = 1
+        request.actions = np.tile(actions[:4], rows)
+        return "compute budget max_work"
+    if kind == "negative_height_or_standoff":
+        rows = actions.reshape(-1, 4)
+        rows[:, 0] = 0
+        rows[:, 2:] = np.abs(rows[:, 2:])
+        r = int(rng.integers(len(rows)))
+        rows[r, 2 + int(rng.integers(2))] = -rng.uniform(1e-6, 1.0)
+        request.action_frame = PredictPush.Request.OBJECT_RELATIVE
+        request.actions = rows.reshape(-1)
+        return f"actions row {r}: height and standoff"
     if kind == "bad_action_frame":
         request.action_frame = int(rng.integers(2, 256))
         return "action_frame"
@@ -97,12 +113,13 @@ def _corrupt(request: PredictPush.Request, kind: str, rng: np.random.Generator) 
 
 KINDS = ["nonfinite_pose", "nonfinite_quaternion", "nonfinite_shape", "nonfinite_action",
          "bad_quaternion", "e_out_of_range", "nonpositive_size", "wrong_action_length",
-         "unknown_object_index", "huge_k", "bad_action_frame", "empty_scene"]
+         "unknown_object_index", "huge_k", "over_budget", "negative_height_or_standoff",
+         "bad_action_frame", "empty_scene"]
 
 
 def test_malformed_requests_are_answered_and_the_server_keeps_serving(launch, ros) -> None:
     server = launch("dynamics_server", "--ros-args", "-p", "backend:=static",
-                    "-p", f"max_action_rows:={MAX_ROWS}")
+                    "-p", f"max_action_rows:={MAX_ROWS}", "-p", f"max_work:={MAX_WORK}")
     client = ros.node.create_client(PredictPush, "/sqpd/predict_push")
     assert ros.spin_until(client.service_is_ready, 30.0), server.log()
 
