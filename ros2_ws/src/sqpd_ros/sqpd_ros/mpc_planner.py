@@ -19,7 +19,9 @@ reason). Then, up to ``max_steps`` pushes:
 3. one MPC step, :func:`sqpd_core.planning.mpc.plan_push`. ``planner: model`` predicts with the
    dynamics service through :class:`~sqpd_ros.service_dynamics.ServiceDynamics` (all K
    candidates of a horizon-1 step in one PredictPush request; ``dynamics_unavailable`` when it
-   does not answer after its retries); ``planner: random`` takes one uniformly drawn
+   does not answer after its retries), on the D.1 push grid cut to the ``push_heights`` lowest
+   heights (default 2: 0 and 4.8 cm above the table; higher pushes tip tall objects, which no
+   planar model predicts); ``planner: random`` takes one uniformly drawn
    collision-free candidate (the D.1 draw of plan_push with one sequence and the no-motion
    model, no dynamics). No collision-free push, or every sampled sequence predicted to leave
    the workspace -> ``no_valid_push``;
@@ -63,6 +65,7 @@ from sqpd_core.planning.costs import GRASP_TASKS, Task, TaskKind, objects_on_tab
 from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
 from sqpd_core.planning.gripper import Scene
 from sqpd_core.planning.mpc import MPCConfig, MPCResult, plan_push
+from sqpd_core.planning.push_sampler import PushSamplerConfig
 from sqpd_interfaces.action import ExecuteGrasp, ExecutePush, RunTask
 from sqpd_interfaces.msg import Push, Superquadric, SuperquadricArray
 from sqpd_interfaces.srv import PredictPush
@@ -160,6 +163,12 @@ class MPCPlanner(Node):
             "it on the real cell", bounds=TABLE_Z_BOUNDS))
         self._timeouts = {name: param(name, default, text, bounds=bounds) for name, default,
                           text, bounds in _TIMEOUTS}
+        heights = param("push_heights", 2, "push heights the MPC samples, the lowest first, "
+                        "0.048 m apart from the table top (appendix D.1 has 5; the planar models "
+                        "cannot predict a tipped object, and a tipped cylinder rolls off the "
+                        "table: 2 = 0 and 4.8 cm, as the authors' controller clamps them)",
+                        bounds=(1, PushSamplerConfig.num_heights))
+        self._sampler = PushSamplerConfig(num_heights=heights)
         attempts = param("prediction_attempts", 3, "PredictPush requests sent before a run "
                          "fails with dynamics_unavailable", bounds=(1, 100))
         self._retries = param("perception_retries", 3, "observations in a row with another "
@@ -334,11 +343,12 @@ class MPCPlanner(Node):
         grasp_s = grasp.elapsed_s if grasp is not None else 0.0
         t0 = time.perf_counter()
         if self._dynamics is None:
-            model, config = self._static, MPCConfig(num_sequences=1, horizon=1, cell=self._cell)
+            model, config = self._static, MPCConfig(num_sequences=1, horizon=1,
+                                                    sampler=self._sampler, cell=self._cell)
         else:
             model = ServiceDynamics(self._dynamics.call, objects)
             config = MPCConfig(num_sequences=spec.num_samples, horizon=spec.horizon,
-                               cell=self._cell)
+                               sampler=self._sampler, cell=self._cell)
         try:
             plan = plan_push(model, objects, shape_class, task, config, rng,
                              grasp if task.kind in GRASP_TASKS else None)

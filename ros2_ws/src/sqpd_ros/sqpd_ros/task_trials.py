@@ -314,6 +314,8 @@ def _run_goal(client: _Client, config: TrialConfig, before: np.ndarray
         after = _pose_array(client.truth[-1]) if client.truth else before
         steps.append({**{name: float(getattr(fb, name)) for name in STEP_TIMES},
                       "step": int(fb.step), "cost": float(fb.best_cost),
+                      "push": [round(v, 4) for v in (fb.chosen_push.start.x, fb.chosen_push.start.y,
+                                                     fb.chosen_push.start.z, fb.chosen_push.yaw)],
                       "perception_error_cm": _matched_error_cm(
                           _objects_poses(fb.observed_objects), truth_before[-1]),
                       "prediction_error_cm": _matched_error_cm(
