@@ -94,7 +94,8 @@ mpc_planner:
     push_heights: 2          # push heights sampled, 0.048 m apart from the table: 2 = 0 and 4.8 cm, 1..5
     prediction_attempts: 3   # PredictPush requests before a run fails (dynamics_unavailable), 1..100
     perception_retries: 3    # observations in a row with another object count before a run fails
-    max_execution_failures: 3  # failed pushes in a row before a run fails (execution_failed), 1..100
+    max_execution_failures: 3  # failed pushes in a row that moved the scene before a run fails, 1..100
+    max_push_refusals: 20    # refused pushes in a row (nothing moved) replaced by the next best, 0..1000
     execute_grasp: true      # grasping: execute the found grasp on /sqpd/execute_grasp
     grasp_force: 20.0        # grasp force [N], 0.1..140
 

@@ -25,10 +25,12 @@ reason). Then, up to ``max_steps`` pushes:
    collision-free candidate (the D.1 draw of plan_push with one sequence and the no-motion
    model, no dynamics). No collision-free push, or every sampled sequence predicted to leave
    the workspace -> ``no_valid_push``;
-4. the chosen push on ``/sqpd/execute_push``. A failed push counts as a step and the loop goes
-   on from a fresh observation: where no object moved (more than ``UNCHANGED_TOLERANCE``) the
-   next best push of the same MPC step is tried (the executor refused it, e.g. no IK), else a
-   new MPC step; ``max_execution_failures`` failures in a row -> ``execution_failed``;
+4. the chosen push on ``/sqpd/execute_push``. After a failed push the loop goes on from a
+   fresh observation: where no object moved (more than ``UNCHANGED_TOLERANCE``) the push was
+   refused (e.g. no IK): it is not counted as a step and the next best push of the same MPC
+   step is tried (the authors' rule), ``max_push_refusals`` in a row -> ``execution_failed``;
+   a failed push that moved the scene counts as a step, then a new MPC step,
+   ``max_execution_failures`` of them in a row -> ``execution_failed``;
 5. feedback: the step, the chosen push and its cost, the observed objects and the predicted ones
    after the push (Superquadric.id = tracked index), the wall times of the step's parts.
 
@@ -173,8 +175,11 @@ class MPCPlanner(Node):
                          "fails with dynamics_unavailable", bounds=(1, 100))
         self._retries = param("perception_retries", 3, "observations in a row with another "
                               "object count than the first before a run fails", bounds=(0, 100))
-        self._max_failures = param("max_execution_failures", 3, "failed pushes in a row before "
-                                   "a run fails", bounds=(1, 100))
+        self._max_failures = param("max_execution_failures", 3, "failed pushes in a row (that "
+                                   "moved the scene) before a run fails", bounds=(1, 100))
+        self._max_refusals = param("max_push_refusals", 20, "refused pushes in a row (failed, "
+                                   "nothing moved: e.g. no IK) the next best candidates replace "
+                                   "before a run fails", bounds=(0, 1000))
         self._execute_grasp = param("execute_grasp", True, "grasping tasks: execute the found "
                                     "grasp on /sqpd/execute_grasp (false: a valid grasp ends "
                                     "the run, the paper's criterion)")
@@ -251,21 +256,32 @@ class MPCPlanner(Node):
         after = self._now_ns()
         tracked: _Tracked | None = None
         failed: _Candidate | None = None
-        failures = 0
+        failures = refusals = 0
+        message = ""
         try:
             while True:
                 t0 = time.perf_counter()
                 msg = await self._observe(handle, after, tracked)
                 objects, tracked, observed = self._tracked_scene(spec, msg, tracked)
-                perception_ms = 1e3 * (time.perf_counter() - t0)
+                times = {"perception_ms": 1e3 * (time.perf_counter() - t0)}
+                refused = failed is not None and _unchanged(failed.objects, objects)
+                if refused:  # the failed push moved nothing: refused, not a push
+                    steps, failures, refusals = steps - 1, failures - 1, refusals + 1
+                    if refusals > self._max_refusals:
+                        raise _RunEnded("execution_failed", f"{refusals} pushes in a row "
+                                        f"refused, the last: {message}")
+                else:
+                    refusals = 0
+                if failures >= self._max_failures:
+                    raise _RunEnded("execution_failed", f"{failures} failed pushes in a row, "
+                                    f"the last: {message}")
                 if (objects.num_objects == tracked.count
                         and await self._done(handle, tracked.task, objects)):
                     return self._finish(handle, None, steps, observed)
                 if steps >= spec.max_steps:
                     raise _RunEnded("max_steps", f"not done after {steps} pushes")
-                times = {"perception_ms": perception_ms}
-                if failed is not None and _unchanged(failed.objects, objects):
-                    push = failed.next()  # the last push failed and moved nothing
+                if refused:
+                    push = failed.next()
                 else:
                     plan = self._plan(spec, tracked.task, objects, rng, times)
                     push = _Candidate(plan, 0, objects, self._cell.table_z)
@@ -278,9 +294,6 @@ class MPCPlanner(Node):
                 self._feedback(handle, steps - 1, push, objects, observed, times)
                 failed = None if ok else push
                 failures = 0 if ok else failures + 1
-                if failures >= self._max_failures:
-                    raise _RunEnded("execution_failed", f"{failures} failed pushes in a row, "
-                                    f"the last: {message}")
                 after = self._now_ns() + round(1e9 * self._timeouts["observation_delay"])
         except _RunEnded as stop:
             return self._finish(handle, stop, steps, observed)
@@ -487,6 +500,8 @@ class _Candidate:
 
 def _unchanged(before: ObjectSet, after: ObjectSet) -> bool:
     """Whether no tracked object moved more than UNCHANGED_TOLERANCE (xy) between the two."""
+    if before.num_objects != after.num_objects:
+        return False
     moved = np.linalg.norm(after.poses[:, :2, 3] - before.poses[:, :2, 3], axis=-1)
     return bool(moved.max() < UNCHANGED_TOLERANCE)
 
