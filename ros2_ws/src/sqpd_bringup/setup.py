@@ -1,4 +1,5 @@
-"""Installs the SQPD cell's parameter files and launch files into share/sqpd_bringup."""
+"""Installs the SQPD cell's parameter files, launch files and RViz config into share/sqpd_bringup,
+and the sqpd_bringup Python package (the node graph the launch files start)."""
 
 from glob import glob
 
@@ -15,11 +16,12 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        (f"share/{PACKAGE}/rviz", glob("rviz/*.rviz")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="SQPD cell maintainers",
     maintainer_email="dev@sqpd.invalid",
-    description="Parameter YAML and launch files of the SQPD cell.",
+    description="Parameter YAML, launch files and RViz config of the SQPD cell.",
     license="Apache-2.0",
 )

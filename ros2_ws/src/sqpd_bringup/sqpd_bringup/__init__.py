@@ -1,1 +1,1 @@
-"""Parameters and launch files of the SQPD cell (no code of its own)."""
+"""The SQPD cell's parameters, launch files and the node graph they start (cell_graph)."""
