@@ -122,8 +122,9 @@ def _percentiles(times_s: list[float]) -> tuple[float, float]:
 
 
 def run_bench(config: BenchConfig) -> dict:
-    """Measure every case under every setting (one setting for a backend that is not learned),
-    and the load run on the first setting's server if ``config.load`` is set.
+    """Measure every case under every setting (one setting for a backend that is not learned;
+    only the first with ``calls`` 0), and the load run on the first setting's server if
+    ``config.load`` is set.
 
     Returns:
         ``{"runs": [{"settings": {"precision", "num_threads", "device", "resolved_precision",
@@ -135,6 +136,8 @@ def run_bench(config: BenchConfig) -> dict:
     if learned and not checkpoint:
         checkpoint = str(shipped_checkpoint(config.backend))
     settings = config.settings if learned else (None,)
+    if not config.calls:  # a load run only: on the first setting's server
+        settings = settings[:1]
     runs = [_run_setting(config, checkpoint, s, config.load if i == 0 else None)
             for i, s in enumerate(settings)]
     report = {"runs": runs, "predict_push": runs[0]["predict_push"],
