@@ -181,3 +181,26 @@ def test_bfloat16_inference_stays_close_to_float32(tuples: list, report: dict) -
     for metric in METRICS:
         assert low[metric] == pytest.approx(full[metric], rel=BF16_MEAN_RTOL), metric
     assert low["rot_err_deg"] < report["models"]["static"]["rot_err_deg"]
+
+
+@pytest.mark.parametrize(("name", "command", "kind"), [
+    ("dgcnn_segmentation.pt", "sqpd train segmentation", "sqpd-segmentation"),
+    ("recognition_net.pt", "sqpd train recognition", "sqpd-recognition"),
+])
+def test_shipped_perception_weights_are_small_and_carry_their_provenance(
+        name: str, command: str, kind: str) -> None:
+    """The learned perception weights (their accuracy: tests/unit/test_perception_learned.py)."""
+    import torch
+
+    from sqpd_core.dynamics.checkpoints import ASSETS
+
+    path = ASSETS / name
+    assert path.stat().st_size < 5 * 2**20
+    data = torch.load(path, map_location="cpu", weights_only=True)
+    assert data["format"] == kind
+    provenance = data["provenance"]
+    assert command in provenance["command"]
+    assert provenance["seed"] == 1 and provenance["num_train_tuples"] == 12000
+    assert Path(provenance["data"]["train"]).name == "train"
+    assert provenance["git_commit"] and provenance["date"] and provenance["train_time_s"] > 0
+    assert provenance["loop_config"]["threads"] == 1

@@ -22,10 +22,15 @@ differentiable; the tests hold them equal).
 
 Post-processing (:func:`upright_superquadric`). Every object rests upright on the table: the
 class is cylinder when the predicted e2 reaches ``cylinder_e2`` (fitting's threshold), else box;
-the shape alignment of appendix C.2 then makes the body z the axis nearest to vertical (a
-cylinder's body z is its axis) with the sizes permuted along, the pose becomes a pure yaw with
-its centre at ``table_z + a3``, and the exponents snap to the class's (a cylinder also gets
-``a1 = a2``).
+the shape alignment of appendix C.2 then makes the body z the predicted axis nearest to vertical
+(for a cylinder too: every cylinder stands on a cap) with the sizes permuted along, the pose
+becomes a pure yaw with its centre at ``table_z + a3``, and the exponents snap to the class's (a
+cylinder also gets ``a1 = a2``).
+
+The shipped weights do not separate the classes: trained at this reduced scale they predict
+e1 ~ 0.65, e2 ~ 1.1 for boxes and cylinders alike (val class accuracy 0.48 = the share of
+cylinders), i.e. a rounded compromise shape that the snap turns into a cylinder. Position and
+Chamfer distance are measured with that (sqpd_core/assets/README.md).
 """
 
 from __future__ import annotations
@@ -236,21 +241,20 @@ def _upright_frame(rotation: np.ndarray, vertical: int) -> np.ndarray:
 
 
 def upright_superquadric(position: np.ndarray, rotation: np.ndarray, sizes: np.ndarray,
-                         exponents: np.ndarray, table_z: float, cylinder_e2: float,
-                         snap: bool) -> tuple[np.ndarray, np.ndarray, float, float, ShapeClass]:
+                         exponents: np.ndarray, table_z: float, shape_class: ShapeClass,
+                         snap: bool) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Post-processing of one prediction (module docstring), base frame [m].
 
     Args:
         position: (3,) centre; rotation: (3, 3) body frame; sizes: (3,) half-extents;
-            exponents: (2,) e1 e2; table_z [m]; cylinder_e2: class threshold on e2;
+            exponents: (2,) e1 e2; table_z [m]; shape_class: the class decided;
             snap: set the class exponents (and a1 = a2 for a cylinder).
 
     Returns:
-        pose (4, 4) float64 with body z vertical and z = table_z + a3, sizes (3,), e1, e2, class.
+        pose (4, 4) float64 with body z vertical (along the axis of ``rotation`` nearest to
+        vertical) and z = table_z + a3, sizes (3,) permuted along, e1, e2.
     """
-    shape_class = ShapeClass.CYLINDER if exponents[1] >= cylinder_e2 else ShapeClass.BOX
-    vertical = 2 if shape_class is ShapeClass.CYLINDER \
-        else int(np.argmax(np.abs(rotation[2, :])))
+    vertical = int(np.argmax(np.abs(rotation[2, :])))
     order = [(vertical + 1) % 3, (vertical + 2) % 3, vertical]
     sizes = np.asarray(sizes, dtype=np.float64)[order]
     e1, e2 = float(exponents[0]), float(exponents[1])
@@ -261,7 +265,7 @@ def upright_superquadric(position: np.ndarray, rotation: np.ndarray, sizes: np.n
     pose = np.eye(4)
     pose[:3, :3] = _upright_frame(np.asarray(rotation, dtype=np.float64), vertical)
     pose[:3, 3] = (position[0], position[1], table_z + sizes[2])
-    return pose, sizes, e1, e2, shape_class
+    return pose, sizes, e1, e2
 
 
 @dataclass(frozen=True)
@@ -308,11 +312,16 @@ class LearnedRecognizer:
         rotations = quaternion_matrix(out.quaternion).numpy().astype(np.float64)
         fits = []
         for k, label in enumerate(ids):
+            segment = points[labels == label]
             position = out.position[k].numpy() / INPUT_SCALE + centres[k]
-            pose, sizes, e1, e2, shape_class = upright_superquadric(
-                position, rotations[k], out.sizes[k].numpy() / INPUT_SCALE,
-                out.exponents[k].numpy(), table_z, self.config.cylinder_e2, self.config.snap)
-            error = np.abs(signed_radial_distance(points[labels == label], sizes, e1, e2, pose))
+            predicted = out.sizes[k].numpy().astype(np.float64) / INPUT_SCALE
+            exponents = out.exponents[k].numpy().astype(np.float64)
+            shape_class = ShapeClass.CYLINDER if exponents[1] >= self.config.cylinder_e2 \
+                else ShapeClass.BOX
+            pose, sizes, e1, e2 = upright_superquadric(position, rotations[k], predicted,
+                                                       exponents, table_z, shape_class,
+                                                       self.config.snap)
+            error = np.abs(signed_radial_distance(segment, sizes, e1, e2, pose))
             fits.append(FittedSuperquadric(pose=pose, sizes=sizes, e1=e1, e2=e2,
                                            shape_class=shape_class,
                                            fit_error=float(error.mean())))
