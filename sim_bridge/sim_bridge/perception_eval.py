@@ -223,6 +223,7 @@ def _plot_scene(path: Path, capture: _Capture, result: _Result, title: str) -> N
     import matplotlib
 
     from sqpd_core.perception.evaluation import sample_object_surface
+    from sqpd_core.provenance import save_figure
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -245,8 +246,7 @@ def _plot_scene(path: Path, capture: _Capture, result: _Result, title: str) -> N
         corners = _footprint(fit)
         axes[1].plot(corners[:, 0], corners[:, 1], "r-", lw=1.2)
     fig.suptitle(title)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

@@ -173,10 +173,6 @@ def test_trajectory_validation_refuses_or_meets_the_controller_contract(trajecto
     _check_trajectory(*trajectory)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason=(
-    "validate_trajectory lets numpy's ValueError through when the points of a JointTrajectory "
-    "have different numbers of positions or velocities; sim_bridge's callback catches only "
-    "InvalidTrajectory, so such a message stops the node (reported, not fixed here)"))
 @settings(max_examples=TRAJECTORIES, deadline=None, database=None)
 @given(trajectory=trajectories(ragged=True))
 def test_trajectory_validation_refuses_points_of_different_lengths(trajectory) -> None:

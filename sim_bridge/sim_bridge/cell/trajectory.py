@@ -158,7 +158,7 @@ def validate_trajectory(
     t = np.asarray(times, dtype=np.float64)
     if t.ndim != 1 or t.size == 0:
         raise InvalidTrajectory(f"times must be a non-empty (P,) array, got shape {t.shape}")
-    q = np.asarray(positions, dtype=np.float64)
+    q = _rows(positions, "positions")
     if q.shape != (t.size, NUM_ARM_JOINTS):
         raise InvalidTrajectory(f"positions must be ({t.size}, 7) to match times, got {q.shape}")
     if not np.all(np.isfinite(t)) or not np.all(np.isfinite(q)):
@@ -168,6 +168,16 @@ def validate_trajectory(
     _check_limits(q, expected, lower, upper)
     v = None if velocities is None else _checked_velocities(velocities, t.size, order)
     return ValidatedTrajectory(times=t, positions=q, velocities=v)
+
+
+def _rows(values: ArrayLike, name: str) -> FloatArray:
+    """``values`` as a float64 array; points of different lengths (a ragged list, which numpy
+    refuses to stack) are an :class:`InvalidTrajectory`, not a crash."""
+    try:
+        return np.asarray(values, dtype=np.float64)
+    except ValueError:
+        raise InvalidTrajectory(f"every point needs 7 {name}; the points have different "
+                                "lengths") from None
 
 
 def _column_order(names: list[str], expected: tuple[str, ...]) -> list[int]:
@@ -211,7 +221,7 @@ def _check_limits(
 
 def _checked_velocities(velocities: ArrayLike, num_points: int, order: list[int]) -> FloatArray:
     """(P, 7) float64 finite velocities [rad/s], reordered by ``order``, last row zero."""
-    v = np.asarray(velocities, dtype=np.float64)
+    v = _rows(velocities, "velocities")
     if v.shape != (num_points, NUM_ARM_JOINTS):
         raise InvalidTrajectory(f"velocities must be ({num_points}, 7) or empty, got {v.shape}")
     if not np.all(np.isfinite(v)):
