@@ -30,8 +30,6 @@ RULES: dict[str, tuple[str, ...]] = {
     "sim_bridge": ("rclpy",),
     "ros2_ws/src": ("pybullet", "pybullet_utils", "pybullet_data"),
     "scripts": ("rclpy", "pybullet", "pybullet_utils", "pybullet_data"),
-    # ROS clients of the running cell (a service call needs rclpy), like ros2_ws/src's nodes.
-    "examples": ("pybullet", "pybullet_utils", "pybullet_data"),
 }
 
 _IMPORT_ALL = textwrap.dedent(

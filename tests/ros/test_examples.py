@@ -1,4 +1,5 @@
-"""examples/ against a real dynamics_server process (shipped SQPD-Net), over real Fast DDS.
+"""The examples (examples/README.md, ros2_ws/src/sqpd_ros/examples/) against a real
+dynamics_server process (shipped SQPD-Net), over real Fast DDS.
 
 * predict_push_client.py prints one line per push, pushes into the box move the box, and a
   request the server refuses or a missing server end it with status 1 and the reason;
@@ -22,7 +23,9 @@ from sqpd_interfaces.srv import PredictPush
 
 pytestmark = pytest.mark.ros
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
-CLIENT = EXAMPLES / "predict_push_client.py"
+#: The client lives in the ROS layer (only ros2_ws/src imports rclpy); examples/ documents it.
+CLIENT = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "sqpd_ros" / "examples" \
+    / "predict_push_client.py"
 LINE = re.compile(r"push (\d+) yaw\s+([+-][\d.]+) deg -> object 0 at \(([+-][\d.]+), "
                   r"([+-][\d.]+)\) m, moved\s+([\d.]+) cm  object 1 at .* moved\s+([\d.]+) cm")
 

@@ -2,7 +2,7 @@
 
     source env.sh                           # or a sourced ROS 2 Jazzy + the built workspace
     dynamics_server &                       # or: ros2 run sqpd_ros dynamics_server
-    python examples/predict_push_client.py --pushes 8
+    python ros2_ws/src/sqpd_ros/examples/predict_push_client.py --pushes 8
 
 The scene is a box and a cylinder standing on the table (superquadrics in the robot base frame;
 exponents e1, e2 = 0.2, 0.2 for a box, 0.2, 1.0 for a cylinder). The request holds K candidate
