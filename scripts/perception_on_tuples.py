@@ -25,10 +25,11 @@ import torch
 
 from sqpd_core.data.dataset import load_tuple, tuple_paths
 from sqpd_core.data.objects import ShapeClass
-from sqpd_core.perception.dgcnn import LearnedSegmenter, load_segmenter
+from sqpd_core.dynamics.checkpoints import ASSETS
+from sqpd_core.perception.dgcnn import SHIPPED_SEGMENTATION, LearnedSegmenter, load_segmenter
 from sqpd_core.perception.evaluation import ScoreConfig, TrueObject, score_scene, summarise
 from sqpd_core.perception.fitting import FitConfig, fit_objects
-from sqpd_core.perception.recognition_net import load_recognizer
+from sqpd_core.perception.recognition_net import SHIPPED_RECOGNITION, load_recognizer
 from sqpd_core.perception.segmentation import GeometricSegmenter, SegmentationConfig
 from sqpd_core.perception.table import TableConfig, remove_table
 from sqpd_core.provenance import run_record, write_json_atomic
@@ -91,7 +92,10 @@ def main() -> int:
     report: dict[str, Any] = {"num_tuples": len(items), "paths": {}}
     for name in args.paths.split(","):
         report["paths"][name] = _run_path(name, items, args.seed)
-    report["provenance"] = run_record(data={"split": args.data}, seed=args.seed)
+    weights = {"segmentation": ASSETS / SHIPPED_SEGMENTATION,
+               "recognition": ASSETS / SHIPPED_RECOGNITION} if "learned" in report["paths"] else {}
+    report["provenance"] = run_record(data={"split": args.data}, seed=args.seed,
+                                      checkpoints=weights)
     print(json.dumps({k: v for k, v in report.items() if k != "provenance"}, indent=2))
     if args.json:
         write_json_atomic(args.json, report)

@@ -27,6 +27,12 @@ through the net; each point takes the arg-max class, then the majority label of 
 ``vote_neighbours`` nearest neighbours (the neighbour-vote clean-up); segments with fewer than
 ``min_segment_points`` subsample points become "no object"; every input point takes the label of
 its nearest subsample point; objects are numbered 1..K by their first point.
+
+Measured with the shipped weights (``assets/dgcnn_segmentation.pt``, trained for 1250 steps of
+8 clouds, see ``assets/README.md``): mIoU 0.70, object count right in 0.68 of the 200 clouds of
+``tests/data/push_small`` (one object 0.99, four 0.53); 0.69 / 0.59 on the first 200 of
+``data/test_unknown``, where the geometric segmenter scores 0.93 / 0.92
+(``scripts/perception_on_tuples.py``). About 60 ms of CPU per cloud (one thread, p50).
 """
 
 from __future__ import annotations

@@ -29,8 +29,10 @@ cylinder also gets ``a1 = a2``).
 
 The shipped weights do not separate the classes: trained at this reduced scale they predict
 e1 ~ 0.65, e2 ~ 1.1 for boxes and cylinders alike (val class accuracy 0.48 = the share of
-cylinders), i.e. a rounded compromise shape that the snap turns into a cylinder. Position and
-Chamfer distance are measured with that (sqpd_core/assets/README.md).
+cylinders), i.e. a rounded compromise shape that the snap turns into a cylinder. With that, on
+the true segments of ``tests/data/push_small`` (499 objects): position error 0.74 cm, Chamfer
+distance 0.78 cm; the geometric fit gives 0.37 cm / 0.51 cm on its true segments. About 50 ms
+of CPU per cloud of 1-4 objects (p50, one thread, all segments in one batch).
 """
 
 from __future__ import annotations
