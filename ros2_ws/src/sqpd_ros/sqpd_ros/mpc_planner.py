@@ -28,7 +28,8 @@ reason). Then, up to ``max_steps`` pushes:
 4. the chosen push on ``/sqpd/execute_push``. After a failed push the loop goes on from a
    fresh observation: where no object moved (more than ``UNCHANGED_TOLERANCE``) the push was
    refused (e.g. no IK): it is not counted as a step and the next best push of the same MPC
-   step is tried (the authors' rule), ``max_push_refusals`` in a row -> ``execution_failed``;
+   step is tried (the authors' rule; a new MPC step, i.e. a new draw, once the step has no
+   feasible candidate left), ``max_push_refusals`` in a row -> ``execution_failed``;
    a failed push that moved the scene counts as a step, then a new MPC step,
    ``max_execution_failures`` of them in a row -> ``execution_failed``;
 5. feedback: the step, the chosen push and its cost, the observed objects and the predicted ones
@@ -280,9 +281,8 @@ class MPCPlanner(Node):
                     return self._finish(handle, None, steps, observed)
                 if steps >= spec.max_steps:
                     raise _RunEnded("max_steps", f"not done after {steps} pushes")
-                if refused:
-                    push = failed.next()
-                else:
+                push = failed.next() if refused else None
+                if push is None:  # a new MPC step (also when a step's candidates ran out)
                     plan = self._plan(spec, tracked.task, objects, rng, times)
                     push = _Candidate(plan, 0, objects, self._cell.table_z)
                 if push.predicted is not None:
@@ -478,12 +478,8 @@ class _Candidate:
     """
 
     def __init__(self, plan: MPCResult, rank: int, objects: ObjectSet, table_z: float) -> None:
-        order = np.argsort(plan.costs, kind="stable")
-        if rank >= len(order) or not np.isfinite(plan.costs[order[rank]]):
-            raise _RunEnded("execution_failed", f"the {rank} best pushes failed, no other "
-                            "feasible candidate is left")
+        index = int(np.argsort(plan.costs, kind="stable")[rank])
         self.plan, self.rank, self.objects = plan, rank, objects
-        index = int(order[rank])
         self.cost = float(plan.costs[index])
         if rank == 0:
             self.start, self.yaw, self.predicted = plan.start, plan.yaw, plan.predicted[0]
@@ -493,9 +489,13 @@ class _Candidate:
             self.start, self.yaw, self.predicted = push.start[0], float(push.yaw[0]), None
         self._table_z = table_z
 
-    def next(self) -> _Candidate:
-        """The next best push of the same MPC step."""
-        return _Candidate(self.plan, self.rank + 1, self.objects, self._table_z)
+    def next(self) -> _Candidate | None:
+        """The next best push of the same MPC step; None when no feasible one is left."""
+        rank = self.rank + 1
+        if rank >= len(self.plan.costs) or not np.isfinite(
+                np.sort(self.plan.costs, kind="stable")[rank]):
+            return None
+        return _Candidate(self.plan, rank, self.objects, self._table_z)
 
 
 def _unchanged(before: ObjectSet, after: ObjectSet) -> bool:
