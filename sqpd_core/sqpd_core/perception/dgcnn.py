@@ -334,6 +334,28 @@ def set_threads(num_threads: int | None) -> None:
     torch.set_num_threads(int(num_threads) or usable_cpus())
 
 
+def read_checkpoint(path: Path, fmt: str, version: int, what: str) -> dict[str, Any]:
+    """The dict of a perception checkpoint (``torch.load``, weights only), checked.
+
+    Args:
+        path: the file; fmt, version: the format tag and version it must carry; what: the
+            network's name for the messages ("segmentation", "recognition").
+
+    Raises:
+        ValueError: not such a checkpoint, another version, or another input scale.
+    """
+    data = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(data, dict) or data.get("format") != fmt:
+        raise ValueError(f"{path}: not an sqpd {what} checkpoint")
+    if data.get("version") != version:
+        raise ValueError(f"{path}: {what} checkpoint version {data.get('version')} is not "
+                         f"supported (expected {version})")
+    if not math.isclose(float(data["input_scale"]), INPUT_SCALE):
+        raise ValueError(f"{path}: trained with input scale {data['input_scale']}, this code "
+                         f"uses {INPUT_SCALE}")
+    return data
+
+
 def load_segmentation_net(path: str | Path | None = None, *, num_threads: int | None = None
                           ) -> SegmentationNet:
     """The network of a checkpoint written by :func:`segmentation_payload`, in eval mode.
@@ -345,16 +367,8 @@ def load_segmentation_net(path: str | Path | None = None, *, num_threads: int | 
     Raises:
         ValueError: not a segmentation checkpoint, or an unsupported version or input scale.
     """
-    path = ASSETS / SHIPPED_SEGMENTATION if path is None else Path(path)
-    data = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(data, dict) or data.get("format") != SEGMENTATION_FORMAT:
-        raise ValueError(f"{path}: not an sqpd segmentation checkpoint")
-    if data.get("version") != SEGMENTATION_VERSION:
-        raise ValueError(f"{path}: segmentation checkpoint version {data.get('version')} is not "
-                         f"supported (expected {SEGMENTATION_VERSION})")
-    if not math.isclose(float(data["input_scale"]), INPUT_SCALE):
-        raise ValueError(f"{path}: trained with input scale {data['input_scale']}, this code "
-                         f"uses {INPUT_SCALE}")
+    data = read_checkpoint(ASSETS / SHIPPED_SEGMENTATION if path is None else Path(path),
+                           SEGMENTATION_FORMAT, SEGMENTATION_VERSION, "segmentation")
     set_threads(num_threads)
     net = SegmentationNet(SegNetConfig.from_dict(data["net_config"]))
     net.load_state_dict(data["state_dict"])

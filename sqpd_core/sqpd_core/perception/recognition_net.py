@@ -50,7 +50,13 @@ from torch.nn import functional
 
 from sqpd_core.data.objects import BOX_EXPONENTS, CYLINDER_EXPONENTS, ShapeClass
 from sqpd_core.dynamics.checkpoints import ASSETS
-from sqpd_core.perception.dgcnn import INPUT_SCALE, NEGATIVE_SLOPE, DGCNNBackbone, set_threads
+from sqpd_core.perception.dgcnn import (
+    INPUT_SCALE,
+    NEGATIVE_SLOPE,
+    DGCNNBackbone,
+    read_checkpoint,
+    set_threads,
+)
 from sqpd_core.perception.fitting import FitConfig, FittedSuperquadric
 from sqpd_core.superquadrics.functions import EXPONENT_MAX, EXPONENT_MIN, signed_radial_distance
 
@@ -351,16 +357,8 @@ def load_recognizer(path: str | Path | None = None, *, num_threads: int | None =
     Raises:
         ValueError: not a recognition checkpoint, or an unsupported version or input scale.
     """
-    path = ASSETS / SHIPPED_RECOGNITION if path is None else Path(path)
-    data = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(data, dict) or data.get("format") != RECOGNITION_FORMAT:
-        raise ValueError(f"{path}: not an sqpd recognition checkpoint")
-    if data.get("version") != RECOGNITION_VERSION:
-        raise ValueError(f"{path}: recognition checkpoint version {data.get('version')} is not "
-                         f"supported (expected {RECOGNITION_VERSION})")
-    if not math.isclose(float(data["input_scale"]), INPUT_SCALE):
-        raise ValueError(f"{path}: trained with input scale {data['input_scale']}, this code "
-                         f"uses {INPUT_SCALE}")
+    data = read_checkpoint(ASSETS / SHIPPED_RECOGNITION if path is None else Path(path),
+                           RECOGNITION_FORMAT, RECOGNITION_VERSION, "recognition")
     set_threads(num_threads)
     net = RecognitionNet(RecNetConfig.from_dict(data["net_config"]))
     net.load_state_dict(data["state_dict"])
