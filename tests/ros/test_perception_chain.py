@@ -138,14 +138,18 @@ def test_objects_of_the_simulated_cell(launch, ros, seed: int) -> None:
         distance = np.linalg.norm(found[:, None] - truth[None], axis=-1)
         rows, cols = linear_sum_assignment(distance)
         errors.append(distance[rows, cols])
-        latency.append([(stage.published[stamp] - previous.published[stamp]) / 1e6
-                        for previous, stage in ((camera, scene), (scene, segmented),
-                                                (segmented, objects))])
+        # Latency only where every stage's message of this cloud reached the test's readers (a
+        # loaded machine can make a reader miss one; the chain's output is what is checked).
+        if all(stamp in r.published for r in (camera, scene, segmented, objects)):
+            latency.append([(stage.published[stamp] - previous.published[stamp]) / 1e6
+                            for previous, stage in ((camera, scene), (scene, segmented),
+                                                    (segmented, objects))])
     errors_cm = 100 * np.array(errors)
-    latency_ms = np.array(latency)
+    latency_ms = np.array(latency).reshape(-1, 3)
     print(f"position error [cm] per cloud x object:\n{errors_cm.round(2)}\n"
           f"latency [ms] per cloud (preprocess, segmentation, recognition):\n"
-          f"{latency_ms.round(1)}\nmedian {np.median(latency_ms, axis=0).round(1)}")
+          f"{latency_ms.round(1)}\nmedian "
+          f"{np.median(latency_ms, axis=0).round(1) if len(latency_ms) else '-'}")
     assert errors_cm.max() < 100 * POSITION_TOLERANCE, errors_cm
     assert all(node.alive() for node in nodes), logs()
     assert "Traceback" not in logs()
