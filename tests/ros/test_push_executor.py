@@ -152,7 +152,8 @@ def test_a_push_moves_the_box_in_front_of_it(cell, ros) -> None:
     seen = [p for i, p in enumerate(phases) if i == 0 or phases[i - 1] != p]
     assert seen == ["approach", "descend", "push", "retreat", "return"], seen
     progress = [f.progress for f in feedback]
-    assert np.all(np.diff(progress) >= 0) and progress[-1] > 0.9
+    # non-decreasing up to float rounding (progress is computed from measured joint states)
+    assert np.all(np.diff(progress) >= -1e-9) and progress[-1] > 0.9
     error = _tool_path_error(record["states"], start, 0.0, 0.1)
     print(f"tool-path error over DDS: {len(error)} joint states on the push line, max "
           f"{error.max() * 1e3:.2f} mm, RMS {np.sqrt(np.mean(error**2)) * 1e3:.2f} mm")
