@@ -22,7 +22,9 @@ paper's criteria (:func:`sqpd_core.planning.costs.task_done` on the true shapes 
 Per step the feedback gives the wall times (perception, plan, prediction, collision, grasp,
 execution); the client adds the perception error (observed vs true poses before the push) and
 the prediction error (predicted vs true after it), xy centre distances matched by the Hungarian
-method [cm], and the real-time factor (sim seconds on /clock per wall second) of every trial.
+method [cm], the true object centres after the push (x, y, z [m], base frame; where a fall-off
+happened) and the observed object count, and the real-time factor (sim seconds on /clock per
+wall second) of every trial.
 """
 
 from __future__ import annotations
@@ -319,7 +321,9 @@ def _run_goal(client: _Client, config: TrialConfig, before: np.ndarray
                       "perception_error_cm": _matched_error_cm(
                           _objects_poses(fb.observed_objects), truth_before[-1]),
                       "prediction_error_cm": _matched_error_cm(
-                          _objects_poses(fb.predicted_objects), after)})
+                          _objects_poses(fb.predicted_objects), after),
+                      "observed_count": len(fb.observed_objects),
+                      "true_xyz_after": after[:, :3, 3].round(4).tolist()})
         truth_before.append(after)
 
     sent = client.run.send_goal_async(_goal(config), feedback_callback=on_feedback)
@@ -354,7 +358,32 @@ def _trial(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
             "status": status, "steps": int(result.steps), "true_task_holds": bool(done),
             "wall_s": wall_s, "sim_s": sim_end - sim0,
             "real_time_factor": (sim_end - sim0) / wall_s if wall_s > 0 else None,
-            "final_true_xy": final[:, :2, 3].round(4).tolist(), "step_records": steps}
+            "final_true_xy": final[:, :2, 3].round(4).tolist(),
+            "true_objects": _scene_summary(before, truth.sizes, truth.e1, truth.e2),
+            "true_target": truth.task.target if truth.task.kind not in _NO_TARGET else None,
+            "final_observed": _scene_summary(**_observed(result.final_objects)),
+            "step_records": steps}
+
+
+#: Tasks without a target object.
+_NO_TARGET = (TaskKind.MOVING, TaskKind.SINGULATION)
+
+
+def _observed(objects) -> dict[str, np.ndarray]:
+    """The arguments of :func:`_scene_summary` from Superquadric messages."""
+    a = superquadric_arrays(objects)
+    return {"poses": pose_from_pos_quat(a["positions"], a["quaternions"]), "sizes": a["sizes"],
+            "e1": a["e1"], "e2": a["e2"]}
+
+
+def _scene_summary(poses: np.ndarray, sizes: np.ndarray, e1: np.ndarray,
+                   e2: np.ndarray) -> list[dict]:
+    """Per object of poses (N, 4, 4) [m, base frame], half-extents (N, 3) [m] and exponents
+    (N,): centre ``xyz`` [m], ``size`` [m], ``e`` (e1, e2) and ``up`` (the base-z component of
+    each body axis: a tipped object shows it), rounded for the JSON."""
+    return [{"xyz": poses[i, :3, 3].round(4).tolist(), "size": sizes[i].round(4).tolist(),
+             "e": [round(float(e1[i]), 3), round(float(e2[i]), 3)],
+             "up": poses[i, 2, :3].round(3).tolist()} for i in range(len(sizes))]
 
 
 def summarize(config: TrialConfig, records: list[dict]) -> dict:
