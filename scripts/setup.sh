@@ -2,7 +2,8 @@
 # Bootstrap the SQPD cell on a plain Debian machine with Python 3.11 (`make setup` runs this).
 #
 # Steps (each skipped when its inputs have not changed, so a second run is fast and changes nothing):
-#   1. Debian packages the Python wheels need at run time (libusb-1.0-0 for open3d).
+#   1. Debian packages the Python wheels need at run time (libusb-1.0-0 for open3d) and the
+#      headless browser of the live-view tests (chromium, chromium-driver).
 #   2. A Python 3.11 venv in .venv with the pinned ROS 2 Jazzy wheels and Python dependencies.
 #   3. The fix for the ROS wheels' CMake include paths (scripts/fix_ros_wheel_cmake.py).
 #   4. `colcon build` of ros2_ws (sqpd_interfaces, sqpd_ros, sqpd_bringup).
@@ -59,6 +60,15 @@ inputs_hash() {
 
 # 1. Debian packages --------------------------------------------------------------------------
 DEB_PACKAGES=(libusb-1.0-0)
+# chromium + chromium-driver: the headless browser that opens live_view's web viewer in the
+# tests and in `sqpd demo --screenshot`. Debian's are real packages; Ubuntu's `chromium` is a
+# snap stub that cannot install in a container, so there (the ros:jazzy images) it is left out
+# and the browser tests skip, saying so.
+if grep -qx 'ID=debian' /etc/os-release 2>/dev/null; then
+  DEB_PACKAGES+=(chromium chromium-driver)
+else
+  log "not Debian: no headless chromium installed (the live-view browser tests will skip)"
+fi
 missing=()
 for pkg in "${DEB_PACKAGES[@]}"; do
   dpkg -s "$pkg" >/dev/null 2>&1 || missing+=("$pkg")

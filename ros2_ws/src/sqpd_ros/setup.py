@@ -20,8 +20,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "cell = sqpd_ros.cell:main",
             "cloud_preprocessor = sqpd_ros.cloud_preprocessor:main",
             "dynamics_server = sqpd_ros.dynamics_server:main",
+            "live_view = sqpd_ros.live_view:main",
             "mpc_planner = sqpd_ros.mpc_planner:main",
             "push_executor = sqpd_ros.push_executor:main",
             "recognition = sqpd_ros.recognition_node:main",

@@ -17,6 +17,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -26,6 +27,8 @@ EXIT_BAD_PARAMETER = 2
 #: How a parameter's type is named in a refusal.
 _TYPE_WORDS = {bool: "true or false", int: "an integer", str: "a string",
                float: "a double (written with a decimal point)", list: "a list of doubles"}
+#: What rcl raises for a command line or parameter file it cannot read.
+RCLError = rclpy_implementation.RCLError
 #: How often the spin loop looks at the stop request [s] (bounds the Ctrl-C latency).
 _STOP_POLL_S = 0.1
 
@@ -86,33 +89,121 @@ def declare(node: Node, name: str, default, description: str, *,
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """Init rclpy, build the node with ``factory``, spin until SIGINT/SIGTERM, clean up.
+    """Run one node as its own process: :func:`run_nodes` with ``[factory]``."""
+    run_nodes([factory], args)
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None) -> None:
+    """Init rclpy, build the nodes, spin each until SIGINT/SIGTERM, clean up.
+
+    Each node gets its own single-threaded executor on its own thread, so a node runs exactly
+    as it does in a process of its own (its callbacks never race each other, and a node that
+    blocks in a callback, as mpc_planner does while it plans, stalls no other node). This is
+    what the single-process ``cell`` executable and every per-node executable share.
+
+    At start each node logs its resolved parameters in one line. Refused at start, logged as
+    one line with exit status 2 (no traceback): a parameter value outside what the node
+    allows (:class:`ParameterError`), a parameter file rcl cannot read, and a parameter in a
+    file or on the command line that the node does not declare (a misspelt name would
+    otherwise be ignored without a word).
 
     rclpy's own signal handlers are off: they invalidate the context at once, so a callback
     running at that moment fails (and rclpy prints "exception was never retrieved"). Here a
-    signal only asks the single-threaded spin loop to stop; the loop stops between callbacks,
-    then the node is destroyed and rclpy shut down, and the process exits with 0. A
-    :class:`ParameterError` from ``factory`` is logged as one line and exits with status 2.
+    signal only asks the spin loops to stop; each stops between callbacks, then the nodes are
+    destroyed and rclpy shut down, and the process exits with 0. An exception escaping a
+    callback stops every node and is raised again in the main thread.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as err:
+        get_logger("sqpd").fatal(f"command line or parameter file refused: {_rcl_reason(err)}")
+        sys.exit(EXIT_BAD_PARAMETER)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    executor = SingleThreadedExecutor()
+    nodes: list[Node] = []
+    spinners: list[_Spinner] = []
     try:
-        node = factory()
-        executor.add_node(node)
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=_STOP_POLL_S)
+        for factory in factories:
+            nodes.append(factory())
+            _check_overrides(nodes[-1])
+            _log_parameters(nodes[-1])
+        spinners = [_Spinner(node, stop) for node in nodes]
+        stop.wait()
+        for spinner in spinners:
+            spinner.join()
+        failures = [spinner.error for spinner in spinners if spinner.error is not None]
+        if failures:
+            raise failures[0]
     except ParameterError as err:
         get_logger(err.node_name).fatal(str(err))
         sys.exit(EXIT_BAD_PARAMETER)
+    except RCLError as err:
+        get_logger("sqpd").fatal(f"parameter file refused: {_rcl_reason(err)}")
+        sys.exit(EXIT_BAD_PARAMETER)
     finally:
-        executor.shutdown()
-        if node is not None:
+        stop.set()
+        for spinner in spinners:
+            spinner.join()
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
+
+class _Spinner:
+    """One node's single-threaded executor, spun on its own thread until ``stop`` is set.
+
+    An exception escaping a callback is kept in ``error`` and sets ``stop`` (every node ends).
+    """
+
+    def __init__(self, node: Node, stop: threading.Event) -> None:
+        self.error: BaseException | None = None
+        self._stop = stop
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(node)
+        self._thread = threading.Thread(target=self._spin, name=f"spin-{node.get_name()}",
+                                        daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self._executor.spin_once(timeout_sec=_STOP_POLL_S)
+        except BaseException as err:  # noqa: BLE001 (handed to the main thread)
+            self.error = err
+            self._stop.set()
+
+    def join(self) -> None:
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join()
+        self._executor.shutdown()
+
+
+def _check_overrides(node: Node) -> None:
+    """Refuse a parameter given for ``node`` (file or command line) that it does not declare.
+
+    rclpy keeps the overrides aimed at a node (by its name or ``/**``) in
+    ``Node._parameter_overrides`` and has no public accessor; a name there that the node never
+    declared would be silently ignored.
+    """
+    unknown = sorted(set(node._parameter_overrides) - set(node._parameters))
+    if unknown:
+        raise ParameterError(node, unknown[0], node._parameter_overrides[unknown[0]].value,
+                             "a parameter this node declares (see `ros2 param describe` or "
+                             "sqpd_params.yaml); it has: "
+                             + ", ".join(sorted(node._parameters)))
+
+
+def _log_parameters(node: Node) -> None:
+    """One info line with every declared parameter of ``node`` and its resolved value."""
+    values = {name: param.value for name, param in sorted(node._parameters.items())}
+    node.get_logger().info("parameters: " + ", ".join(
+        f"{name}={list(value) if not isinstance(value, str | bool | int | float) else value!r}"
+        for name, value in values.items()))
+
+
+def _rcl_reason(err: RCLError) -> str:
+    """The first line of rcl's message, without its source-file suffix."""
+    return str(err).splitlines()[0].split(", at ")[0]
