@@ -33,6 +33,7 @@ from sqpd_core.planning.gripper import (
     push_hand_poses,
 )
 from sqpd_core.planning.mpc import MPCConfig, plan_push
+from sqpd_core.planning.push_sampler import PushSamplerConfig
 
 CELL = CellGeometry()
 TABLE_Z = CELL.table_z
@@ -296,3 +297,26 @@ def test_mpc_is_reproducible_for_a_seed(sqpdnet: DynamicsModel) -> None:
     np.testing.assert_array_equal(a.costs, b.costs)
     assert a.predicted.shape == (2, 2, 4, 4)
     assert np.isfinite(a.cost)
+
+
+def test_mpc_pushes_a_slender_box_high_only_where_it_does_not_tip() -> None:
+    """tip_ratio in every push of a sequence (first and later ones): a standing 2 x 10 x 13 cm
+    box is pushed at 4.8 cm only along its 10 cm axis (5 cm ahead of the centre), never along
+    its 2 cm one or the diagonals (1 and 4.2 cm ahead); without the ratio it is."""
+    objects = boxes([(0.42, 0.0)], [(0.01, 0.05, 0.065)])
+    task = Task(TaskKind.MOVING, goals=((0.5, 0.1),))
+    static = create_backend("static")
+    for ratio in (1.0, None):
+        config = MPCConfig(num_sequences=200, horizon=3,
+                           sampler=PushSamplerConfig(num_heights=2, tip_ratio=ratio))
+        result = plan_push(static, objects, np.zeros(1, dtype=np.int64), task, config,
+                           np.random.default_rng(3))
+        assert result is not None
+        yaw, height = result.actions[..., 1], result.actions[..., 2]
+        high = height > 1e-9
+        along_y = np.isclose(np.abs(np.sin(yaw)), 1.0)
+        assert high[:, 0].any() and high[:, 1:].any()
+        if ratio is None:
+            assert (high & ~along_y).any()
+        else:
+            assert not (high & ~along_y).any()

@@ -78,3 +78,43 @@ def test_config_is_validated() -> None:
         PushSamplerConfig(num_directions=0)
     with pytest.raises(ValueError, match="height_step"):
         PushSamplerConfig(height_step=-0.1)
+
+
+def test_tip_ratio_keeps_high_pushes_off_a_slender_standing_box() -> None:
+    """A standing 2 x 10 x 13 cm box (the unknown set's thinnest): pushed along its 2 cm axis
+    (1 cm from the centre to the edge ahead) at 4.8 cm it tips in the simulated cell. With
+    tip_ratio 1 only height 0 is left along x; along y (5 cm ahead) 0 and 4.8 cm stay; the
+    default (None) keeps every height below the top."""
+    poses = se2_pose(0.4, 0.0, 0.0)[None]
+    poses[:, 2, 3] = 0.065  # table at 0
+    sizes = np.array([[0.01, 0.05, 0.065]])
+    shapes = np.zeros(1, dtype=int)
+    config = PushSamplerConfig(num_heights=2, tip_ratio=1.0)
+    cands = push_candidates(poses, sizes, shapes, 0.0, config)
+    along_x = np.isclose(np.abs(np.cos(cands.yaw)), 1.0)
+    along_y = np.isclose(np.abs(np.sin(cands.yaw)), 1.0)
+    assert set(np.round(cands.start[along_x, 2], 6)) == {0.0}
+    assert set(np.round(cands.start[along_y, 2], 6)) == {0.0, 0.048}
+    # Diagonals: the box reaches 0.01 cos45 + 0.05 sin45 = 4.24 cm ahead, below 4.8 cm.
+    assert set(np.round(cands.start[~along_x & ~along_y, 2], 6)) == {0.0}
+    every = push_candidates(poses, sizes, shapes, 0.0, PushSamplerConfig(num_heights=2))
+    assert set(np.round(every.start[:, 2], 6)) == {0.0, 0.048}
+    assert len(every) == 8 * 2 * 4 and len(cands) == 8 * 4 + 2 * 4
+
+
+def test_tip_ratio_checks_the_edge_ahead_of_a_lying_cylinder() -> None:
+    """A cylinder (radius 3 cm, 20 cm long) lying along base x: 10 cm ahead along x, 3 cm along
+    y, 9.2 cm on the diagonals. Ratio 1.25 drops the 4.8 cm pushes across its axis only
+    (4.8 > 1.25 x 3 = 3.75 cm)."""
+    poses = make_pose(quat_to_matrix(np.array([[0.0, np.sqrt(0.5), 0.0, np.sqrt(0.5)]])),
+                      np.array([[0.4, 0.0, 0.03]]))  # body z along base x
+    sizes = np.array([[0.03, 0.03, 0.10]])
+    shapes = np.full(1, ShapeClass.CYLINDER)
+    cands = push_candidates(poses, sizes, shapes, 0.0,
+                            PushSamplerConfig(num_heights=2, tip_ratio=1.25, top_margin=0.0))
+    high = cands.start[:, 2] > 0.0
+    across = np.isclose(np.abs(np.sin(cands.yaw)), 1.0)
+    assert across.any() and high.sum() == 6 * 4  # 6 directions x 4 standoffs
+    assert not (high & across).any()
+    with pytest.raises(ValueError, match="tip_ratio"):
+        PushSamplerConfig(tip_ratio=0.0)

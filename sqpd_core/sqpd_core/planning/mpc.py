@@ -11,7 +11,8 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
 2. Later pushes (horizon > 1) are object-relative rows drawn on the same grid (object,
    direction, height, standoff index) against the object's *predicted* pose: their standoff is
    the predicted footprint's support plus the sampler's clearance and steps. Each is checked on
-   its predicted scene; a sequence is cut before its first colliding push.
+   its predicted scene; a sequence is cut before its first colliding push. Heights follow the
+   sampler's rules, its tipping rule (``tip_ratio``) included, on the predicted pose.
 3. All K sequences of a step go through the dynamics model in one batched ``predict`` call.
 4. Costs (:mod:`sqpd_core.planning.costs`) on the predicted poses, infinite where the workspace
    constraint is broken; the best sequence's first push is returned.
@@ -37,6 +38,7 @@ from sqpd_core.planning.push_sampler import (
     footprint_support,
     object_tops,
     push_candidates,
+    stable_heights,
 )
 
 
@@ -137,11 +139,17 @@ def _later_pushes(poses: np.ndarray, objects: ObjectSet, shape_class: np.ndarray
     allowed = np.flatnonzero(_pushable(task, n) & (heights[0] < tops))
     index = allowed[rng.integers(len(allowed), size=k)]
     yaw = 2 * np.pi * rng.integers(sampler.num_directions, size=k) / sampler.num_directions
-    num_heights = np.maximum((heights[None, :] < tops[index, None]).sum(axis=1), 1)
-    height = heights[np.floor(rng.random(k) * num_heights).astype(np.int64)]
     direction = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
-    support = np.diagonal(footprint_support(poses[np.arange(k), index], objects.sizes[index],
-                                            shape_class[index], -direction))
+    pushed = poses[np.arange(k), index]
+    support = np.diagonal(footprint_support(pushed, objects.sizes[index], shape_class[index],
+                                            -direction))
+    ahead = np.diagonal(footprint_support(pushed, objects.sizes[index], shape_class[index],
+                                          direction))
+    # Both conditions hold for a prefix of the ascending heights: draw among that prefix.
+    fits = (heights[None, :] < tops[index, None]) & stable_heights(heights[None, :],
+                                                                    ahead[:, None], sampler)
+    num_heights = np.maximum(fits.sum(axis=1), 1)
+    height = heights[np.floor(rng.random(k) * num_heights).astype(np.int64)]
     standoff = (support + sampler.finger_clearance
                 + sampler.standoff_step * rng.integers(sampler.num_standoffs, size=k))
     return np.stack([index.astype(np.float64), yaw, height, standoff], axis=1)

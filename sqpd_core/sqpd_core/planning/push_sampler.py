@@ -13,6 +13,16 @@ Project choices (where they differ from the authors' code, it is said):
   for boxes and cylinders in any orientation) plus ``finger_clearance``, then step by
   ``standoff_step``: the start point never lies inside the object's footprint. The reference
   code used min(width, depth) instead, which put starts inside long boxes.
+- Tipping (``tip_ratio``, off by default): the planar models predict no tipping, and a pushed
+  object tips over the footprint edge ahead of it when the push is high for that edge's
+  distance from the centre (the support distance along the push direction, ``b``). With a
+  ratio set, a height ``h`` is kept only where ``h <= tip_ratio * b``; the lowest height
+  (``tip_clearance``, 0 by default) always stays.
+  Measured in the simulated cell (Panda fingers, one standing object pushed 10 cm at 4.8 cm):
+  objects with ``b`` <= 2.4 cm tipped (2 and 2.4 cm thick boxes, a 4 cm thick box, cylinders of
+  radius 2 and 2.4 cm), those with ``b`` >= 3 cm did not, and none tipped at height 0. The MPC
+  sets it (a tipped cylinder then rolls, off the table too); data generation keeps it off and
+  rejects a push that tipped an object after the fact.
 """
 
 from __future__ import annotations
@@ -23,6 +33,11 @@ import numpy as np
 
 from sqpd_core.cell import CellGeometry
 from sqpd_core.data.objects import ShapeClass
+
+#: The MPC's tip_ratio [-] (the one owner; mpc_planner uses it): in the simulated cell a 4.8 cm
+#: push tipped every standing object whose footprint reached <= 2.4 cm ahead of its centre and
+#: none that reached >= 3 cm (ratio 1.6); 1.0 leaves a margin for recognised sizes.
+MPC_TIP_RATIO = 1.0
 
 
 @dataclass(frozen=True)
@@ -38,8 +53,12 @@ class PushSamplerConfig:
     finger_clearance: float = 0.015  # gap between footprint and fingertip at the first standoff [m]
     standoff_step: float = 0.02  # spacing of the standoffs [m]
     push_distance: float = CellGeometry.push_distance  # push length [m]
+    #: Heights above tip_ratio x the support distance ahead are dropped; None keeps them all [-].
+    tip_ratio: float | None = None
 
     def __post_init__(self) -> None:
+        if self.tip_ratio is not None and not (self.tip_ratio > 0 and np.isfinite(self.tip_ratio)):
+            raise ValueError(f"tip_ratio must be None or finite and > 0, got {self.tip_ratio}")
         for name in ("num_directions", "num_heights", "num_standoffs"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -102,6 +121,26 @@ def footprint_support(poses: np.ndarray, sizes: np.ndarray, shape_class: np.ndar
     return np.where(is_cylinder, cylinder, box)
 
 
+def stable_heights(heights: np.ndarray, ahead: np.ndarray, config: PushSamplerConfig
+                   ) -> np.ndarray:
+    """Whether pushes at ``heights`` leave the object standing (``tip_ratio``, see the module
+    docstring).
+
+    Args:
+        heights: (..., H) float64 push-point heights above the table [m].
+        ahead: (..., 1) or broadcastable float64 support distance of the pushed object's
+            footprint along the push direction [m].
+
+    Returns:
+        (..., H) bool; all True when ``config.tip_ratio`` is None, and at the lowest height
+        (``config.tip_clearance``).
+    """
+    if config.tip_ratio is None:
+        return np.ones(np.broadcast_shapes(np.shape(heights), np.shape(ahead)), dtype=bool)
+    heights = np.asarray(heights)
+    return (heights <= config.tip_ratio * np.asarray(ahead)) | (heights <= config.tip_clearance)
+
+
 def push_candidates(poses: np.ndarray, sizes: np.ndarray, shape_class: np.ndarray,
                     table_z: float, config: PushSamplerConfig) -> PushCandidates:
     """Every candidate push for every object (at most 160 per object with the defaults).
@@ -116,6 +155,7 @@ def push_candidates(poses: np.ndarray, sizes: np.ndarray, shape_class: np.ndarra
     yaws = 2 * np.pi * np.arange(config.num_directions) / config.num_directions
     directions = np.stack([np.cos(yaws), np.sin(yaws)], axis=1)
     support = footprint_support(poses, sizes, shape_class, -directions)  # behind the object
+    ahead = footprint_support(poses, sizes, shape_class, directions)  # the edge it tips over
     heights = config.tip_clearance + config.height_step * np.arange(config.num_heights)
     tops = object_tops(poses, sizes) - table_z - config.top_margin
     standoff_steps = config.standoff_step * np.arange(config.num_standoffs)
@@ -123,7 +163,7 @@ def push_candidates(poses: np.ndarray, sizes: np.ndarray, shape_class: np.ndarra
     n, d, h, s = len(poses), len(yaws), len(heights), len(standoff_steps)
     obj, di, hi, si = np.meshgrid(np.arange(n), np.arange(d), np.arange(h), np.arange(s),
                                   indexing="ij")
-    keep = heights[hi] < tops[obj]
+    keep = (heights[hi] < tops[obj]) & stable_heights(heights[hi], ahead[obj, di], config)
     obj, di, hi, si = obj[keep], di[keep], hi[keep], si[keep]
     standoff = support[obj, di] + config.finger_clearance + standoff_steps[si]
     start = np.empty((len(obj), 3))

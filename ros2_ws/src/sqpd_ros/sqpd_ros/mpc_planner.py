@@ -21,7 +21,10 @@ reason). Then, up to ``max_steps`` pushes:
    candidates of a horizon-1 step in one PredictPush request; ``dynamics_unavailable`` when it
    does not answer after its retries), on the D.1 push grid cut to the ``push_heights`` lowest
    heights (default 2: 0 and 4.8 cm above the table; higher pushes tip tall objects, which no
-   planar model predicts); ``planner: random`` takes one uniformly drawn
+   planar model predicts), and a height only where it is at most ``MPC_TIP_RATIO`` times the
+   pushed object's footprint extent ahead of its centre (a 4.8 cm push tips a slender
+   standing object over, :mod:`~sqpd_core.planning.push_sampler`); ``planner: random`` takes
+   one uniformly drawn
    collision-free candidate (the D.1 draw of plan_push with one sequence and the no-motion
    model, no dynamics). No collision-free push, or every sampled sequence predicted to leave
    the workspace -> ``no_valid_push``;
@@ -68,7 +71,7 @@ from sqpd_core.planning.costs import GRASP_TASKS, Task, TaskKind, objects_on_tab
 from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
 from sqpd_core.planning.gripper import Scene
 from sqpd_core.planning.mpc import MPCConfig, MPCResult, plan_push
-from sqpd_core.planning.push_sampler import PushSamplerConfig
+from sqpd_core.planning.push_sampler import MPC_TIP_RATIO, PushSamplerConfig
 from sqpd_interfaces.action import ExecuteGrasp, ExecutePush, RunTask
 from sqpd_interfaces.msg import Push, Superquadric, SuperquadricArray
 from sqpd_interfaces.srv import PredictPush
@@ -171,7 +174,7 @@ class MPCPlanner(Node):
                         "cannot predict a tipped object, and a tipped cylinder rolls off the "
                         "table: 2 = 0 and 4.8 cm, as the authors' controller clamps them)",
                         bounds=(1, PushSamplerConfig.num_heights))
-        self._sampler = PushSamplerConfig(num_heights=heights)
+        self._sampler = PushSamplerConfig(num_heights=heights, tip_ratio=MPC_TIP_RATIO)
         attempts = param("prediction_attempts", 3, "PredictPush requests sent before a run "
                          "fails with dynamics_unavailable", bounds=(1, 100))
         self._retries = param("perception_retries", 3, "observations in a row with another "
