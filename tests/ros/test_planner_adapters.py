@@ -176,3 +176,32 @@ def test_association_keeps_identities_through_a_push() -> None:
         np.testing.assert_array_equal(shuffle[order], np.arange(4))
     with pytest.raises(ValueError, match="3 observed objects for 4 tracked"):
         associate(np.zeros((3, 2)), np.zeros((4, 2)))
+
+
+def test_trials_judge_the_object_the_planner_took_as_its_target() -> None:
+    """Grasping in clutter, two true cylinders (e2 = 1 both: the shape rule picks the first, true
+    index 0). Recognition lists the objects in another order and sees the second cylinder (true
+    index 2) as the more cylinder-like: the trial judges true object 2, the planner's target;
+    moving and singulation keep their task as it is."""
+    from dataclasses import replace
+
+    from sqpd_interfaces.msg import Superquadric
+    from sqpd_ros.task_trials import _planner_target, _Truth
+
+    true = se2_pose(np.array([0.35, 0.45, 0.50]), np.array([0.0, 0.1, -0.1]), np.zeros(3))
+    sizes = np.array([[0.03, 0.03, 0.05], [0.03, 0.04, 0.03], [0.03, 0.03, 0.06]])
+    truth = _Truth(sizes, np.full(3, 0.2), np.array([1.0, 0.2, 1.0]),
+                   Task(TaskKind.GRASP_CLUTTER, target=0))
+    observed = []
+    for k, (i, e2) in enumerate([(2, 0.97), (1, 0.21), (0, 0.93)]):  # recognised order
+        m = Superquadric(id=k, size=sizes[i].tolist(), e1=0.2, e2=e2)
+        m.pose.position.x = float(true[i, 0, 3]) + 0.004  # a few mm of recognition error
+        m.pose.position.y = float(true[i, 1, 3]) - 0.003
+        m.pose.orientation.w = 1.0
+        observed.append(m)
+    judged = _planner_target(truth, observed, true)
+    assert judged.task.target == 2 and judged.task.kind is TaskKind.GRASP_CLUTTER
+    assert judged.sizes is truth.sizes
+    singulation = replace(truth, task=Task(TaskKind.SINGULATION))
+    assert _planner_target(singulation, observed, true) is singulation
+    assert _planner_target(truth, [], true) is truth

@@ -14,6 +14,8 @@ or the task already holds in the dropped scene), then a RunTask goal runs closed
 is judged on ``/sim/object_poses`` after the run (never on the recognised state), with the
 paper's criteria (:func:`sqpd_core.planning.costs.task_done` on the true shapes and poses):
 
+- the target (grasping, interactive moving) is the true object matched to the one the planner
+  took as its target (the task's rule on its first observation; the rules tie on true shapes);
 - success = the planner stopped with ``done`` AND the task holds in the true state;
 - an object outside the workspace or below the table top (fell off) = failure ``fell_off``;
 - the step limit = failure ``max_steps``; ``done`` on the recognised but not the true state =
@@ -35,7 +37,7 @@ import signal
 import subprocess
 import time
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -306,13 +308,18 @@ def _objects_poses(objects) -> np.ndarray:
 
 
 def _run_goal(client: _Client, config: TrialConfig, before: np.ndarray
-              ) -> tuple[RunTask.Result, int, list[dict]]:
-    """Send the goal, record every step's feedback; (result, goal status, steps)."""
+              ) -> tuple[RunTask.Result, int, list[dict], list]:
+    """Send the goal, record every step's feedback; (result, goal status, steps, the objects
+    the first push was planned on: the planner's first observation in its tracked order, empty
+    when no push ran)."""
     steps: list[dict] = []
     truth_before = [before]
+    first: list = []
 
     def on_feedback(msg) -> None:
         fb = msg.feedback
+        if not steps:
+            first.extend(fb.observed_objects)
         after = _pose_array(client.truth[-1]) if client.truth else before
         steps.append({**{name: float(getattr(fb, name)) for name in STEP_TIMES},
                       "step": int(fb.step), "cost": float(fb.best_cost),
@@ -334,7 +341,7 @@ def _run_goal(client: _Client, config: TrialConfig, before: np.ndarray
         raise RuntimeError(f"no RunTask result within {config.trial_timeout} s")
     answer = result.result()
     client.spin_until(lambda: False, 0.2)  # the last feedback, if it trails the result
-    return answer.result, int(answer.status), steps
+    return answer.result, int(answer.status), steps, first
 
 
 def _trial(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
@@ -342,9 +349,11 @@ def _trial(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
     """One trial, judged on the ground truth (see the module docstring)."""
     seed, object_set, truth, before = _reset(client, config, trial, cell, grasp)
     wall0, sim0 = time.monotonic(), client.now_s()
-    result, status, steps = _run_goal(client, config, before)
+    result, status, steps, first = _run_goal(client, config, before)
     wall_s, sim_end = time.monotonic() - wall0, client.now_s()
     final = client.truth_after(sim_end, 60.0)
+    by_shape = truth.task.target
+    truth = _planner_target(truth, first or result.final_objects, before)
     on_table = objects_on_table(final, cell.table_z, cell)
     done = on_table and _done(truth, final, cell, grasp)
     if not on_table:
@@ -362,12 +371,36 @@ def _trial(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
             "final_true_poses": final.round(5).tolist(),
             "true_objects": _scene_summary(before, truth.sizes, truth.e1, truth.e2),
             "true_target": truth.task.target if truth.task.kind not in _NO_TARGET else None,
+            "true_target_by_shape": by_shape if truth.task.kind not in _NO_TARGET else None,
             "final_observed": _scene_summary(**_observed(result.final_objects)),
             "step_records": steps}
 
 
 #: Tasks without a target object.
 _NO_TARGET = (TaskKind.MOVING, TaskKind.SINGULATION)
+
+
+def _planner_target(truth: _Truth, observed, before: np.ndarray) -> _Truth:
+    """The truth judged on the object the planner took as its target.
+
+    The target rules (:func:`~sqpd_ros.task_goal.default_target`: the most cylinder-like, the
+    largest, the smallest) tie or nearly tie on the true shapes (every library cylinder has
+    e2 = 1), so applied to the true and to the recognised shapes they can name different
+    objects. The planner's target is the rule applied to its first observation (``observed``,
+    tracked order, taken before any push); it is matched to the true objects at the reset
+    (``before`` (N, 4, 4)) by the Hungarian method on the xy centres. Tasks without a target,
+    or no observed object, keep ``truth`` as it is.
+    """
+    kind = truth.task.kind
+    if kind in _NO_TARGET or not observed:
+        return truth
+    a = superquadric_arrays(observed)
+    target = default_target(kind, a["sizes"], a["e2"])
+    d = np.linalg.norm(a["positions"][:, None, :2] - before[None, :, :2, 3], axis=-1)
+    rows, cols = linear_sum_assignment(d)
+    match = dict(zip(rows.tolist(), cols.tolist(), strict=True))
+    true_target = match.get(target, int(np.argmin(d[target])))
+    return replace(truth, task=replace(truth.task, target=int(true_target)))
 
 
 def _observed(objects) -> dict[str, np.ndarray]:
