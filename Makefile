@@ -3,7 +3,7 @@ SHELL := /bin/bash
 .DEFAULT_GOAL := help
 ENV := source env.sh &&
 
-.PHONY: help setup test lint typecheck unit clean
+.PHONY: help setup test demo lint typecheck unit clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
@@ -20,6 +20,12 @@ typecheck: setup  ## mypy over sqpd_core and sim_bridge (configured in pyproject
 test: setup  ## lint + type check + the whole pytest suite (unit, sim, ROS over real Fast DDS)
 	@$(ENV) ruff check . && mypy && { python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; fi; exit $$rc; }
+
+# `make demo TASK=moving SEED=3 DEMO_ARGS='--processes'`: see `sqpd demo --help`.
+TASK ?= singulation
+SEED ?= 0
+demo: setup  ## the whole cell on the simulated Franka runs TASK (default singulation), report in reports/demo/
+	@$(ENV) sqpd demo --task $(TASK) --seed $(SEED) --screenshot $(DEMO_ARGS)
 
 unit: setup  ## only the fast unit tests of sqpd_core
 	@$(ENV) python -m pytest tests/unit $(PYTEST_ARGS)

@@ -32,6 +32,7 @@ setup(
         ],
         "sqpd.commands": [
             "bench = sqpd_ros.commands:register_bench",
+            "demo = sqpd_ros.commands:register_demo",
             "task = sqpd_ros.task_command:register_task",
         ],
     },

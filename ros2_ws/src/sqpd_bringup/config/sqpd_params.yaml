@@ -115,3 +115,13 @@ push_executor:
     min_hold_width: 0.005    # a grasp holds something when the fingers stop at least this far apart [m], 0..0.05
     feedback_period: 0.1     # shortest interval between two feedback messages of a goal [s, node clock], 0..10
     refusal_log_period: 5.0  # one log line per kind of refusal per this period [s], 0..3600
+
+live_view:
+  ros__parameters:
+    arm_id: panda            # the clouds and objects are in frame <arm_id>_link0
+    web_port: 9090           # HTTP port of the web viewer: open http://<host>:9090
+    grpc_port: 9876          # port of the recording stream the viewer connects to
+    memory_limit: 512MiB     # most recording data kept for late viewers; oldest dropped first
+    mesh_resolution: 8       # superquadric mesh lattice segments per axis, 1..64
+    max_points: 65536        # largest cloud accepted (height x width), 1..1e7
+    refusal_log_period: 5.0  # a refusal reason is logged at most once per this period [s]

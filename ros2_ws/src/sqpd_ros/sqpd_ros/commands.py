@@ -81,3 +81,61 @@ def _run_bench(args: argparse.Namespace) -> int:
     if args.json:
         write_json_atomic(args.json, report)
     return 0
+
+
+def register_demo(subparsers: argparse._SubParsersAction) -> None:
+    """``sqpd demo [--task T] [--seed S] ...``: what ``make demo`` runs."""
+    from sqpd_ros.task_command import PLANNERS, TASKS
+
+    p = subparsers.add_parser(
+        "demo", help="the whole cell on the simulated Franka runs one task, with a report",
+        description="Bring up the whole node graph on the simulated cell (the single-process "
+                    "cell executable, or each node as its own process with --processes), on "
+                    "sim time, with a live 3D view in the browser; run one seeded task "
+                    "closed-loop, print one line per MPC step, judge the result on the "
+                    "simulator's ground truth and write a report to --out: a PNG per step, "
+                    "summary.json and index.html. Exit status 0 on success, 3 when the task "
+                    "failed, 1 on an error.")
+    p.add_argument("--task", choices=TASKS, default="singulation",
+                   help="the task (default singulation)")
+    p.add_argument("--seed", type=int, default=0, help="scene and planner seed (default 0)")
+    p.add_argument("--planner", choices=PLANNERS, default="sqpdnet",
+                   help="dynamics backend of the MPC, or random (default sqpdnet)")
+    p.add_argument("--object-set", choices=("known", "unknown"), default="known",
+                   help="object library of the scene (default known)")
+    p.add_argument("--num-objects", type=int, default=0,
+                   help="objects in the scene, 1..4 (default: the task's, as sqpd task)")
+    p.add_argument("--max-steps", type=int, default=10, help="pushes at most (default 10)")
+    p.add_argument("--num-samples", type=int, default=100,
+                   help="MPC sequences per step (default 100)")
+    p.add_argument("--processes", action="store_true",
+                   help="each node as its own process instead of the single-process cell")
+    p.add_argument("--no-live-view", dest="live_view", action="store_false",
+                   help="without live_view (the browser 3D view)")
+    p.add_argument("--screenshot", action="store_true",
+                   help="after the first push, headless chromium opens the live view and "
+                        "saves <out>/live_view.png")
+    p.add_argument("--web-port", type=int, default=9090,
+                   help="live view's HTTP port (default 9090)")
+    p.add_argument("--grpc-port", type=int, default=9876,
+                   help="live view's recording stream port (default 9876)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="report directory (default reports/demo/<task>_seed<S>)")
+    p.set_defaults(func=_run_demo)
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    from sqpd_ros.demo import DemoConfig, run_demo
+
+    try:
+        config = DemoConfig(task=args.task, seed=args.seed, planner=args.planner,
+                            object_set=args.object_set, num_objects=args.num_objects,
+                            max_steps=args.max_steps, num_samples=args.num_samples,
+                            processes=args.processes, live_view=args.live_view,
+                            screenshot=args.screenshot, web_port=args.web_port,
+                            grpc_port=args.grpc_port,
+                            out=args.out or Path("reports/demo") / f"{args.task}_seed{args.seed}")
+        config.trial_config()
+    except ValueError as err:
+        raise SystemExit(f"sqpd demo: {err}") from None
+    return run_demo(config)

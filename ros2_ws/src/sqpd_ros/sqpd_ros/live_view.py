@@ -29,6 +29,7 @@ from urllib.parse import quote
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2
@@ -86,7 +87,8 @@ class LiveView(Node):
         self._log_table()
         try:
             grpc = rr.serve_grpc(grpc_port=grpc_port, recording=self._rec,
-                                 server_memory_limit=memory_limit)
+                                 server_memory_limit=memory_limit,
+                                 default_blueprint=_layout(CellGeometry()))
         except (RuntimeError, ValueError) as err:  # port taken, or a size rerun cannot read
             raise ParameterError(self, "grpc_port / memory_limit",
                                  f"{grpc_port} / {memory_limit}",
@@ -183,6 +185,17 @@ class LiveView(Node):
         return rr.Mesh3D(vertex_positions=np.concatenate(vertices),
                          triangle_indices=np.concatenate(faces),
                          vertex_colors=np.concatenate(colours).astype(np.uint8))
+
+
+def _layout(cell: CellGeometry) -> rrb.Blueprint:
+    """The viewer's default layout: the 3D view, looking at the workspace from the front and
+    above the robot, over the step log; side panels collapsed."""
+    cx, cy = cell.workspace_center
+    eye = rrb.EyeControls3D(position=[cx + 0.55, cy - 0.45, cell.table_z + 0.5],
+                            look_target=[cx, cy, cell.table_z], eye_up=[0.0, 0.0, 1.0])
+    view = rrb.Spatial3DView(origin="world", name="cell (base frame)", eye_controls=eye)
+    return rrb.Blueprint(rrb.Vertical(view, rrb.TextLogView(origin="log", name="MPC steps"),
+                                      row_shares=[5, 1]), collapse_panels=True)
 
 
 def _rgba(obj_id: int) -> tuple[int, int, int, int]:
