@@ -16,8 +16,10 @@ from sqpd_core.geometry import se2_pose
 from sqpd_core.kinematics.franka import arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
 from sqpd_core.planning.costs import (
+    EDGE_TOLERANCE,
     Task,
     TaskKind,
+    edge_advance,
     goal_assignment,
     moving_cost,
     singulation_cost,
@@ -320,3 +322,39 @@ def test_mpc_pushes_a_slender_box_high_only_where_it_does_not_tip() -> None:
             assert (high & ~along_y).any()
         else:
             assert not (high & ~along_y).any()
+
+
+def test_edge_advance_counts_only_the_way_into_the_margin_band() -> None:
+    """Workspace x in [0.149, 0.661]: with a 3 cm margin the band starts at x = 0.631. From
+    0.60 to 0.65 a centre goes 1.9 cm into it; from 0.64 (already 0.9 cm in) to 0.65, 1 cm
+    further; back inwards, or along the band, 0."""
+    (_, x1), (y0, _), _ = CELL.workspace_bounds
+    start = poses_at(np.array([[[0.60, 0.0], [0.64, 0.0], [0.64, y0 + 0.01]]]))[0, 0]
+    after = poses_at(np.array([[[0.65, 0.0], [0.65, 0.0], [0.60, y0 + 0.01]]]))
+    got = edge_advance(after, start, CELL, 0.03)[0, 0]
+    np.testing.assert_allclose(got, [0.65 - (x1 - 0.03), 0.01, 0.0], atol=1e-12)
+    assert EDGE_TOLERANCE < 0.01
+    scene = scene_of(boxes([(0.6, 0.0), (0.64, 0.0), (0.64, y0 + 0.01)], [(0.02,) * 3] * 3))
+    task = Task(TaskKind.SINGULATION)
+    assert task_cost(task, after, scene, CELL)[0] < np.inf
+    assert task_cost(task, after, scene, CELL, start=start, edge_margin=0.03)[0] == np.inf
+    with pytest.raises(ValueError, match="start poses"):
+        task_cost(task, after, scene, CELL, edge_margin=0.03)
+
+
+def test_mpc_keeps_a_box_off_the_table_edge(sqpdnet: DynamicsModel) -> None:
+    """A box 4 cm from the +x end of the workspace (the table ends 6 mm further in), its goal on
+    the boundary: without the margin the best push takes its centre into the 3 cm band, with it
+    the predicted centre stays out of the band (within the tolerance)."""
+    (_, x1), _, _ = CELL.workspace_bounds
+    objects = boxes([(x1 - 0.07, 0.0)], [(0.02, 0.02, 0.02)])
+    task = Task(TaskKind.MOVING, goals=((x1, 0.0),))
+    shapes = np.zeros(1, dtype=np.int64)
+    reach = {}
+    for margin in (0.0, 0.03):
+        result = plan_push(sqpdnet, objects, shapes, task, MPCConfig(edge_margin=margin),
+                           np.random.default_rng(0))
+        assert result is not None and np.isfinite(result.cost)
+        reach[margin] = result.predicted[0, 0, 0, 3]
+    assert reach[0.0] > x1 - 0.03 + EDGE_TOLERANCE
+    assert reach[0.03] <= x1 - 0.03 + EDGE_TOLERANCE

@@ -21,7 +21,12 @@ Tasks (appendix D.3, E.4):
 Workspace constraint: a sequence whose predicted object centres leave the cell's workspace
 footprint (CellGeometry.workspace_bounds, x and y) or sink below the table top at any step gets
 an infinite cost. The same check on the observed state is :func:`objects_on_table`; a scene that
-fails it is a failed trial, whatever the task.
+fails it is a failed trial, whatever the task. With an ``edge_margin`` m (the MPC's), a sequence
+is also infeasible where it brings an object centre nearer than m to the footprint's boundary,
+or further out than it was where it is that near already (:func:`edge_advance`): a centre on the
+boundary is an object half over the table edge (in the simulated cell the table even ends 6 mm
+inside the workspace in x), and a mispredicted push or a tie of costs (every push of a task
+already achieved costs 0, and the first candidate, +x, wins) then drives it off.
 """
 
 from __future__ import annotations
@@ -178,8 +183,38 @@ def within_workspace(poses: np.ndarray, table_z: float, cell: CellGeometry) -> n
     return np.asarray(ok.all(axis=-1))
 
 
+#: Outward motion of a centre within the edge margin that still counts as standing still [m]
+#: (the models move an untouched object by a few mm).
+EDGE_TOLERANCE = 0.005
+
+
+def edge_advance(poses: np.ndarray, start: np.ndarray, cell: CellGeometry,
+                 margin: float) -> np.ndarray:
+    """How much nearer than ``margin`` to the workspace footprint's boundary each object centre
+    got, beyond where it started.
+
+    Args:
+        poses: (..., N, 4, 4) float64 object poses, base frame. start: (N, 4, 4) float64 the
+            poses the sequence started from. margin: [m], >= 0.
+
+    Returns:
+        (..., N) float64 [m]: per object, the largest over x and y of the intrusion into the
+        margin band (0 outside it) at ``poses`` minus that at ``start``.
+    """
+    (x0, x1), (y0, y1), _ = cell.workspace_bounds
+
+    def intrusion(xy: np.ndarray) -> np.ndarray:
+        x, y = xy[..., 0], xy[..., 1]
+        return np.stack([np.maximum.reduce([x0 + margin - x, x - (x1 - margin), 0 * x]),
+                         np.maximum.reduce([y0 + margin - y, y - (y1 - margin), 0 * y])],
+                        axis=-1)  # (..., N, 2)
+
+    return np.max(intrusion(poses[..., :2, 3]) - intrusion(start[:, :2, 3]), axis=-1)
+
+
 def task_cost(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
-              planner: GraspPlanner | None = None) -> np.ndarray:
+              planner: GraspPlanner | None = None, start: np.ndarray | None = None,
+              edge_margin: float = 0.0) -> np.ndarray:
     """Cost of K predicted sequences, infinite where the workspace constraint is broken.
 
     Args:
@@ -188,6 +223,9 @@ def task_cost(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
         scene: the shapes and table (its ``poses`` are not used).
         cell: the workspace.
         planner: required for the grasping tasks.
+        start: (N, 4, 4) float64 poses the sequences start from; with ``edge_margin`` > 0 a
+            sequence is infeasible where :func:`edge_advance` exceeds ``EDGE_TOLERANCE``.
+        edge_margin: [m], 0 = off (see the module docstring).
 
     Returns:
         (K,) float64 costs (units of the task's cost, see the module docstring).
@@ -216,6 +254,11 @@ def task_cost(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
             cost[rows[done]] = task.grasp_step_penalty * (step + 1)
             open_[rows[done]] = False
     feasible = within_workspace(poses, scene.table_z, cell).all(axis=1)
+    if edge_margin > 0:
+        if start is None:
+            raise ValueError("an edge_margin needs the start poses")
+        feasible &= ~np.any(edge_advance(poses, start, cell, edge_margin) > EDGE_TOLERANCE,
+                            axis=(1, 2))
     return np.where(feasible, cost, np.inf)
 
 

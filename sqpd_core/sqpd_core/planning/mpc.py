@@ -15,7 +15,9 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
    sampler's rules, its tipping rule (``tip_ratio``) included, on the predicted pose.
 3. All K sequences of a step go through the dynamics model in one batched ``predict`` call.
 4. Costs (:mod:`sqpd_core.planning.costs`) on the predicted poses, infinite where the workspace
-   constraint is broken; the best sequence's first push is returned.
+   constraint is broken or a push brings an object within ``edge_margin`` of the workspace
+   boundary (further, where it is that near already); the best sequence's first push is
+   returned.
 
 Actions are the object-relative rows of the PredictPush contract: (object index, yaw [rad, base
 frame], height above the table [m], standoff from the object's centre [m]).
@@ -51,12 +53,17 @@ class MPCConfig:
     sampler: PushSamplerConfig = field(default_factory=PushSamplerConfig)  # the push grid
     collision: CollisionConfig = field(default_factory=CollisionConfig)  # sweep rejection
     cell: CellGeometry = field(default_factory=CellGeometry)  # workspace constraint
+    #: No push may bring an object centre nearer than this to the workspace boundary [m]
+    #: (costs.edge_advance; objects are 2-15 cm wide, predictions err by ~1 cm p50).
+    edge_margin: float = 0.03
 
     def __post_init__(self) -> None:
         if self.num_sequences < 1:
             raise ValueError(f"num_sequences must be >= 1, got {self.num_sequences}")
         if self.horizon < 0:
             raise ValueError(f"horizon must be >= 0 (0 = the task's), got {self.horizon}")
+        if not (self.edge_margin >= 0 and np.isfinite(self.edge_margin)):
+            raise ValueError(f"edge_margin must be finite and >= 0 [m], got {self.edge_margin}")
         if self.sampler.push_distance != self.cell.push_distance:
             raise ValueError(f"sampler.push_distance {self.sampler.push_distance} m must be the "
                              f"cell's {self.cell.push_distance} m (what the models predict)")
@@ -201,7 +208,8 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
         actions[:, step] = rows
         predicted[:, step] = poses
     # A sequence cut before step t keeps its last valid state from then on.
-    costs = task_cost(task, predicted, scene_shape, config.cell, planner)
+    costs = task_cost(task, predicted, scene_shape, config.cell, planner, start=objects.poses,
+                      edge_margin=config.edge_margin)
     best = int(np.argmin(costs))
     start = resolve_pushes(actions[best:best + 1, 0], ActionFrame.OBJECT_RELATIVE,
                            objects.poses[None], objects.table_z)
