@@ -175,3 +175,72 @@ def test_dynamics_server_starts_with_the_file_defaults_and_stops_cleanly(launch,
     assert ros.call(client, request, timeout=60.0).success
     assert proc.stop() == 0, proc.log()
     assert not any(sign in proc.log() for sign in UNCLEAN), proc.log()
+
+
+#: Every node executable, and the one that runs them all in one process.
+EXECUTABLES = ("sim_bridge", "cloud_preprocessor", "segmentation", "recognition",
+               "dynamics_server", "push_executor", "mpc_planner", "live_view")
+
+
+def test_cell_runs_the_nodes_the_launch_files_start() -> None:
+    from sqpd_bringup.cell_graph import CELL_NODES
+
+    from sqpd_ros.cell import CELL_NODE_CLASSES, DEFAULT_NODES
+
+    assert ("sim_bridge", *CELL_NODES) == DEFAULT_NODES
+    assert set(CELL_NODE_CLASSES) == set(EXECUTABLES)
+    assert set(yaml.safe_load(PARAMS_FILE.read_text())) == set(EXECUTABLES)
+
+
+@pytest.mark.parametrize("executable", [*EXECUTABLES, "cell"])
+def test_a_parameter_file_with_an_unknown_name_is_refused(launch, executable: str,
+                                                          tmp_path: Path) -> None:
+    # A misspelt parameter would otherwise be ignored without a word.
+    node = "mpc_planner" if executable == "cell" else executable
+    content = yaml.safe_load(PARAMS_FILE.read_text())
+    content[node]["ros__parameters"]["sead"] = 3
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(content))
+    proc = launch(executable, "--ros-args", "--params-file", str(params_file))
+    assert proc.wait(120.0) == EXIT_BAD_PARAMETER, proc.log()
+    log = proc.log()
+    assert f"[{node}]: parameter 'sead' = 3 refused; allowed: a parameter this node declares" \
+        in log, log
+    assert not any(sign in log for sign in UNCLEAN), log
+
+
+@pytest.mark.parametrize("executable", ["sim_bridge", "cell"])
+def test_an_unreadable_parameter_file_is_refused(launch, executable: str,
+                                                 tmp_path: Path) -> None:
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text("sim_bridge:\n  ros__parameters:\n    seed: [1, 2\n")
+    proc = launch(executable, "--ros-args", "--params-file", str(params_file))
+    assert proc.wait(60.0) == EXIT_BAD_PARAMETER, proc.log()
+    log = proc.log()
+    assert "command line or parameter file refused: failed to initialize rcl: Couldn't parse " \
+        f"params file: '--params-file {params_file}'" in log, log
+    assert not any(sign in log for sign in UNCLEAN), log
+
+
+def test_cell_starts_every_node_with_the_shipped_file_logs_them_and_stops_cleanly(
+        launch, ros, tmp_path: Path) -> None:
+    # The shipped file, on free ports for the live view (a developer's demo may hold 9090).
+    content = yaml.safe_load(PARAMS_FILE.read_text())
+    content["live_view"]["ros__parameters"].update(web_port=19190, grpc_port=19876)
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(content))
+    proc = launch("cell", "--live-view", "--ros-args", "--params-file", str(params_file))
+    names = set(EXECUTABLES)
+    assert ros.spin_until(lambda: names <= set(ros.node.get_node_names()), 120.0), proc.log()
+    for name in EXECUTABLES:
+        declared = _cell_parameters(ros, name)
+        assert _values(declared) == content[name]["ros__parameters"], name
+        _check_descriptors(declared)
+    log = proc.log()
+    for name in EXECUTABLES:  # each node's resolved parameters, one line
+        lines = [line for line in log.splitlines() if f"[{name}]: parameters: " in line]
+        assert len(lines) == 1, log
+        for key, value in content[name]["ros__parameters"].items():
+            assert f"{key}={value!r}" in lines[0], (key, lines[0])
+    assert proc.stop(30.0) == 0, proc.log()
+    assert not any(sign in proc.log() for sign in UNCLEAN), proc.log()

@@ -21,7 +21,6 @@ import sys
 from collections.abc import Callable
 
 from rclpy.node import Node
-from rclpy.utilities import remove_ros_args
 
 from sqpd_ros.runner import run_nodes
 
@@ -70,7 +69,10 @@ def factory(name: str) -> Callable[[], Node]:
 
 def main(args: list[str] | None = None) -> None:
     argv = sys.argv if args is None else args
-    options = parser().parse_args(remove_ros_args(argv)[1:])
+    # The cell's own options come before --ros-args (not rclpy's remove_ros_args: it reads
+    # the parameter files, and run_nodes refuses an unreadable one with a clear line).
+    own = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    options = parser().parse_args(own)
     names = node_names(options)
     if not names:
         parser().error("every node was left out")

@@ -61,6 +61,8 @@ from sqpd_ros.task_trials import (
 
 #: Exit status of a demo whose task failed (the run itself worked).
 EXIT_TASK_FAILED = 3
+#: How long a screenshot may take beyond its wait: starting chromium, loading the viewer [s].
+SCREENSHOT_MARGIN_S = 90.0
 #: Scene clouds and object lists kept to match a step's observation to its cloud.
 HISTORY = 64
 
@@ -289,17 +291,19 @@ def run_demo(config: DemoConfig) -> int:
               + (f"; live view: {url}" if config.live_view else ""), flush=True)
         record = _trial(client, trial, 0, cell, grasp)
         client.spin_until(lambda: False, 0.5)  # a trailing feedback message
+        if recorder.screenshot is not None:  # the live view stays up until the shot is taken
+            client.spin_until(lambda: recorder.screenshot.poll() is not None,
+                              config.screenshot_wait + SCREENSHOT_MARGIN_S)
     finally:
         if client is not None:
             client.destroy()
         rclpy.try_shutdown(context=context)
         graph.stop()
     exits = {name: p.returncode for name, p in graph.processes.items()}
-    if recorder.screenshot is not None:
-        try:
-            recorder.screenshot.wait(config.screenshot_wait + 120.0)
-        except subprocess.TimeoutExpired:
-            recorder.screenshot.kill()
+    if recorder.screenshot is not None and recorder.screenshot.poll() is None:
+        recorder.screenshot.kill()
+        print(f"warning: no live view screenshot within {config.screenshot_wait:.0f} + "
+              f"{SCREENSHOT_MARGIN_S:.0f} s", flush=True)
     wall_s = time.monotonic() - t0
     verdict = "SUCCESS" if record["success"] else f"FAILURE ({record['failure']})"
     result_line = (f"{config.task}: {verdict} after {record['steps']} pushes, "
