@@ -460,6 +460,8 @@ def run_trials(config: TrialConfig) -> dict:
         os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 232)
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     config.run_dir.mkdir(parents=True, exist_ok=True)
+    # Taken before the trials: the commit and tree state the nodes start from.
+    provenance = run_record(data={"run_dir": config.run_dir}, seed=config.seed)
     cell = CellGeometry()
     grasp = GraspPlanner(GraspConfig()) if TASK_KINDS[config.task] in GRASP_TASKS else None
     graph = _Graph()
@@ -483,5 +485,5 @@ def run_trials(config: TrialConfig) -> dict:
         graph.stop()
     report = summarize(config, records)
     report["ros_domain_id"] = int(os.environ["ROS_DOMAIN_ID"])
-    report["provenance"] = run_record(data={"run_dir": config.run_dir}, seed=config.seed)
+    report["provenance"] = provenance
     return report
