@@ -105,7 +105,7 @@ push_executor:
     table_z: 0.243           # table top height, base frame [m], -1.0..1.5: the safety envelope's floor
     goal_tolerance: 0.01     # a trajectory succeeded when every arm joint is within this of its end [rad], 1e-4..0.5
     timeout_margin: 5.0      # a trajectory fails this long after its planned duration [s, node clock], 0.1..600
-    max_joint_state_age: 0.5  # no motion starts on a /joint_states older than this [s, node clock], 0.001..60
+    max_joint_state_age: 0.5  # no motion starts, and a running one stops, on /joint_states older than this [s, node clock], 0.001..60
     gripper_action: /sim/gripper/move  # MoveGripper server; on the real cell a franka_gripper adapter
     # Joints a push returns to [rad]: the camera capture pose (sqpd_core.cell.DEFAULT_CAPTURE_JOINTS).
     home_joints: [0.0, -0.67, 0.0, -0.86, 0.0, 0.6, 0.7854]

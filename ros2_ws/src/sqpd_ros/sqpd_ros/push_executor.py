@@ -25,7 +25,11 @@ within ``goal_tolerance`` of the final point; it fails ``timeout_margin`` after 
 Feedback (``progress``, ``phase``) comes from ``/joint_states``: the point of the trajectory
 nearest the measured joints. A cancel sends a stop trajectory that holds the measured position
 (the one trajectory not judged by the envelope: stopping is always allowed), waits for the arm
-to come to rest and ends the goal CANCELED.
+to come to rest and ends the goal CANCELED. When ``/joint_states`` fall silent during a motion
+for longer than ``max_joint_state_age`` (a frozen driver, a lost link), the motion is judged
+blind: the node sends a stop that holds where the trajectory has the arm at that moment (the
+last measured position may lie behind it), aborts the goal with the reason and sends no more
+motion until joint states are fresh again.
 
 Time is the node clock (``use_sim_time`` makes it the simulation's /clock). Everything runs on
 one single-threaded executor: the execute callbacks are coroutines that await futures set by
@@ -95,6 +99,13 @@ class _Motion:
     last_feedback: int = field(default=-(10**18))
 
 
+def _planned_position(trajectory: ArmTrajectory, t: float) -> np.ndarray:
+    """(7,) joints [rad] the trajectory has at ``t`` [s] after its start (linear between its
+    points, clamped to its ends)."""
+    return np.array([np.interp(t, trajectory.times, trajectory.positions[:, j])
+                     for j in range(trajectory.positions.shape[1])])
+
+
 class PushExecutor(Node):
     """The two action servers, the joint-state watch and the trajectory publisher."""
 
@@ -111,8 +122,9 @@ class PushExecutor(Node):
         self._margin = param("timeout_margin", 5.0, "a trajectory fails when not within "
                              "goal_tolerance this long after its planned duration [s, node "
                              "clock]", bounds=(0.1, 600.0))
-        self._max_age = param("max_joint_state_age", 0.5, "no motion starts when the newest "
-                              "/joint_states arrived longer ago than this [s, node clock]",
+        self._max_age = param("max_joint_state_age", 0.5, "no motion starts, and a running "
+                              "one is stopped, when the newest /joint_states arrived longer ago "
+                              "than this [s, node clock]",
                               bounds=(0.001, 60.0))
         gripper = param("gripper_action", "/sim/gripper/move", "MoveGripper action server of "
                         "the gripper (the sim's; on the real cell a franka_gripper adapter)",
@@ -222,6 +234,10 @@ class PushExecutor(Node):
         self._motion = motion
         state, message = await motion.done
         self._motion = None
+        if state == "stale":  # judged blind: hold where the plan has the arm now
+            elapsed = (self._now() - motion.sent) * 1e-9
+            self._send(self._planner.stop(_planned_position(trajectory, elapsed)))
+            return "aborted", message
         if state == "canceled" and self._state is not None:
             stop = self._planner.stop(self._state[0])
             verdict = self._envelope.check(stop)
@@ -241,6 +257,12 @@ class PushExecutor(Node):
             motion.done.set_result(("canceled", "canceled"))
             return
         trajectory = motion.trajectory
+        silent = (now - self._state[2]) * 1e-9 if self._state is not None else math.inf
+        if silent > self._max_age:
+            motion.done.set_result(("stale", f"stale /joint_states: none for {silent:.3f} s "
+                                    f"(max_joint_state_age {self._max_age} s) during the motion; "
+                                    "the arm was stopped where the trajectory had it"))
+            return
         q = None if self._state is None else self._state[0]
         error = math.inf if q is None else float(np.max(np.abs(q - trajectory.positions[-1])))
         if now - motion.sent >= trajectory.duration * 1e9 and error <= self._tolerance:
