@@ -7,6 +7,9 @@ Every wait is on an event (a message, a log line, a subscription matching) with 
 
 from __future__ import annotations
 
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -94,15 +97,17 @@ def _joint_state(stamp: Header, names: list[str]) -> JointState:
     return JointState(header=stamp, name=names, position=[q.get(n, 0.0) for n in names])
 
 
-def _good_cloud(header: Header) -> PointCloud2:
+def _good_cloud(header: Header, shape: tuple[int, int] = (60, 80)) -> PointCloud2:
     """A table with one 8 x 8 x 5 cm box at the workspace centre, seen from the camera at the
-    sim's capture joints (organized 60 x 80, NaN border), in the camera frame."""
+    sim's capture joints (organized ``shape`` rows x columns, NaN first row), camera frame."""
     rng = np.random.default_rng(0)
     cx, cy = GEOMETRY.workspace_center
-    x, y = np.meshgrid(np.linspace(cx - 0.25, cx + 0.25, 80), np.linspace(cy - 0.25, cy + 0.25, 60))
+    rows, cols = shape
+    x, y = np.meshgrid(np.linspace(cx - 0.25, cx + 0.25, cols),
+                       np.linspace(cy - 0.25, cy + 0.25, rows))
     z = np.full_like(x, GEOMETRY.table_z)
     z[(np.abs(x - cx) <= 0.04) & (np.abs(y - cy) <= 0.04)] += 0.05
-    base = np.stack([x, y, z], axis=-1) + rng.normal(0.0, 0.0005, size=(60, 80, 3))
+    base = np.stack([x, y, z], axis=-1) + rng.normal(0.0, 0.0005, size=(rows, cols, 3))
     camera = ARM.hand_pose(DEFAULT_CAPTURE_JOINTS) @ np.asarray(DEFAULT_HAND_TO_CAMERA)
     points = transform_points(invert_pose(camera), base).astype(np.float32)
     points[0] = np.nan
@@ -206,3 +211,72 @@ def test_refusals_are_logged_once_per_period(launch, ros) -> None:
     states.publish(_joint_state(header, list(ARM.joint_names)))
     assert _publish_until(ros, clouds, _good_cloud(header), lambda: scene), node.log()
     assert node.log().count("ignored /joint_states message") == 1, node.log()
+
+
+#: The flood: full-resolution clouds (the Kinect's NFOV 2x2 binned 288 x 320, as the sim
+#: renders) at the Kinect's top rate, for this long.
+FLOOD_SHAPE = (288, 320)
+FLOOD_RATE = 30.0  # [Hz]
+FLOOD_S = 12.0  # [s]
+
+
+def _rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise AssertionError(f"no VmRSS for {pid}")
+
+
+def test_a_points2_flood_is_handled_latest_wins_with_bounded_latency_and_memory(
+        launch, ros) -> None:
+    node = launch("cloud_preprocessor")
+    scene: list[tuple[float, int]] = []  # (monotonic arrival [s], stamp [ns]) per scene cloud
+    ros.node.create_subscription(
+        PointCloud2, "/sqpd/scene_cloud",
+        lambda m: scene.append((time.monotonic(),
+                                m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)), RELIABLE)
+    clouds = ros.node.create_publisher(PointCloud2, "/points2", RELIABLE)
+    states = ros.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    assert ros.spin_until(lambda: clouds.get_subscription_count() > 0
+                          and states.get_subscription_count() > 0, 60.0), node.log()
+    template = _good_cloud(Header(frame_id=CAMERA_FRAME), FLOOD_SHAPE)
+    names = list(ARM.joint_names)
+    sent_at: dict[int, float] = {}  # stamp [ns] -> monotonic send time
+
+    def send() -> None:
+        stamp = ros.node.get_clock().now().to_msg()
+        header = Header(stamp=stamp, frame_id=CAMERA_FRAME)
+        states.publish(_joint_state(header, names))
+        template.header = header
+        clouds.publish(template)
+        sent_at[stamp.sec * 10**9 + stamp.nanosec] = time.monotonic()
+
+    send()  # warm up: the first cloud processed
+    assert _publish_until(ros, clouds, template, lambda: scene), node.log()
+    rss_before = _rss_mb(node.proc.pid)
+    scene.clear()
+    flood_start = time.monotonic()
+    timer = ros.node.create_timer(1.0 / FLOOD_RATE, send)
+    sent_before = len(sent_at)
+    ros.spin_until(lambda: False, FLOOD_S)
+    timer.cancel()
+    sent = len(sent_at) - sent_before
+    ros.spin_until(lambda: False, 3.0)  # the last processed clouds arrive
+    rss_after = _rss_mb(node.proc.pid)
+
+    scene = [(t, s) for t, s in scene if s in sent_at and sent_at[s] > flood_start]
+    stamps = [s for _, s in scene]
+    latency = np.array([t - sent_at[s] for t, s in scene])
+    assert len(scene) >= 5, f"only {len(scene)} scene clouds during the flood:\n{node.log()}"
+    assert len(scene) < sent, "every cloud processed: not a flood; raise FLOOD_RATE"
+    assert stamps == sorted(stamps), "an older cloud processed after a newer one"
+    third = len(latency) // 3
+    early, late = np.median(latency[:third]), np.median(latency[-third:])
+    print(f"flood: {sent} clouds of {FLOOD_SHAPE[0]}x{FLOOD_SHAPE[1]} in {FLOOD_S} s, "
+          f"{len(scene)} processed; latency p50 {1000 * np.median(latency):.0f} ms, max "
+          f"{1000 * latency.max():.0f} ms (first third {1000 * early:.0f} ms, last "
+          f"{1000 * late:.0f} ms); RSS {rss_before:.0f} -> {rss_after:.0f} MB")
+    # Latest wins: the backlog does not grow, so neither does the latency; memory is bounded.
+    assert late < 2 * early + 0.5, (early, late)
+    assert rss_after - rss_before < 100, (rss_before, rss_after)
+    assert "Traceback" not in node.log()
