@@ -1,0 +1,187 @@
+"""Faults injected into a running task, over real Fast DDS with every node its own process
+(the graph ``sqpd task`` starts, on sim time): a node is killed with SIGKILL mid-task, and
+restarted or not. Each fault must end in recovery or in a clean failure with a reason, within a
+bounded time, and never in motion sent on stale information. Each test prints its row of the
+fault table: the fault, what happened, the time to detect or recover.
+
+The planner's timeouts are shortened for the tests (sqpd_params.yaml has 30 s; the real cell
+keeps those), so every detection is bounded by a few of them.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import rclpy
+from trajectory_msgs.msg import JointTrajectory
+
+from sqpd_core.cell import CellGeometry
+from sqpd_ros.task_trials import (
+    TrialConfig,
+    _Client,
+    _goal,
+    _Graph,
+    _reset,
+    _wait_graph,
+)
+
+pytestmark = [pytest.mark.ros, pytest.mark.sim]
+
+#: mpc_planner's waits in these tests [s, wall].
+TIMEOUTS = {"perception_timeout": 8.0, "server_timeout": 8.0, "prediction_timeout": 6.0,
+            "execution_timeout": 20.0}
+PLANNER = {"planner": "model", "num_samples": 30, "max_steps": 3, "prediction_attempts": 3,
+           **TIMEOUTS}
+BRIDGE = {"real_time_factor": 0.0, "camera_rate": 2.0, "num_objects": 3}
+DYNAMICS = {"backend": "sqpdnet", "num_threads": 1}
+#: Slack on top of the planner's own bound for a loaded 2-core machine [s].
+SLACK = 30.0
+
+
+class _Cell:
+    """The graph's processes, the trial client, the arm command recorder."""
+
+    def __init__(self, run_dir: Path) -> None:
+        self.config = TrialConfig(task="singulation", trials=1, seed=0, max_steps=3,
+                                  num_samples=30, object_sets=("known",), run_dir=run_dir)
+        self.graph = _Graph()
+        self.logs = run_dir
+        run_dir.mkdir(parents=True, exist_ok=True)
+        self.graph.start("sim_bridge", BRIDGE, run_dir)
+        for name in ("cloud_preprocessor", "segmentation", "recognition", "push_executor"):
+            self.graph.start(name, {}, run_dir)
+        self.graph.start("dynamics_server", DYNAMICS, run_dir)
+        self.graph.start("mpc_planner", PLANNER, run_dir)
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.client = _Client(self.context)
+        self.trajectories: list[float] = []  # monotonic time of each arm command
+        self.client.node.create_subscription(
+            JointTrajectory, "/panda_arm_controller/joint_trajectory",
+            lambda _: self.trajectories.append(time.monotonic()), 10)
+        _wait_graph(self.client, self.config, self.graph)
+
+    def kill(self, name: str) -> float:
+        os.killpg(self.graph.processes[name].pid, signal.SIGKILL)
+        self.graph.processes[name].wait(30.0)
+        return time.monotonic()
+
+    def restart(self, name: str, params: dict) -> None:
+        self.graph.start(name, params, self.logs)
+
+    def log(self, name: str) -> str:
+        return (self.logs / f"{name}.log").read_text()
+
+    def run(self, seed_offset: int, on_step) -> tuple[object, list]:
+        """Reset a scene, send the goal; ``on_step(step)`` after each feedback; the result."""
+        cell = CellGeometry()
+        _reset(self.client, self.config, seed_offset, cell, None)
+        steps: list = []
+
+        def feedback(msg) -> None:
+            steps.append((time.monotonic(), msg.feedback.step))
+            on_step(msg.feedback.step)
+
+        sent = self.client.run.send_goal_async(_goal(self.config), feedback_callback=feedback)
+        assert self.client.spin_until(sent.done, 60.0) and sent.result().accepted
+        result = sent.result().get_result_async()
+        assert self.client.spin_until(result.done, 900.0), "no RunTask result"
+        return result.result().result, steps
+
+    def close(self) -> None:
+        self.client.destroy()
+        rclpy.try_shutdown(context=self.context)
+        self.graph.stop()
+
+
+@pytest.fixture(scope="module")
+def cell(tmp_path_factory) -> Iterator[_Cell]:
+    c = _Cell(tmp_path_factory.mktemp("faults"))
+    yield c
+    c.close()
+
+
+def test_planner_survives_a_dynamics_server_restart(cell) -> None:
+    events: dict[str, float] = {}
+
+    def on_step(step: int) -> None:
+        if step == 0:  # planning the next step needs the server: take it away, bring it back
+            events["killed"] = cell.kill("dynamics_server")
+            cell.restart("dynamics_server", DYNAMICS)
+            events["restarted"] = time.monotonic()
+
+    result, steps = cell.run(0, on_step)
+    after = [t for t, _ in steps if t > events["restarted"]]
+    assert after, f"no step after the restart: {result.reason} ({result.message})"
+    assert result.reason in ("done", "max_steps"), f"{result.reason}: {result.message}"
+    print(f"FAULT dynamics_server SIGKILL + restart after step 0: recovered, next step "
+          f"{after[0] - events['killed']:.1f} s after the kill; run ended {result.reason}")
+
+
+def test_planner_fails_cleanly_without_dynamics_server(cell) -> None:
+    events: dict[str, float] = {}
+
+    def on_step(step: int) -> None:
+        if step == 0:
+            events["killed"] = cell.kill("dynamics_server")
+            events["commands"] = len(cell.trajectories)
+
+    result, steps = cell.run(1, on_step)
+    detected = time.monotonic() - events["killed"]
+    assert result.reason == "dynamics_unavailable", f"{result.reason}: {result.message}"
+    assert "/sqpd/predict_push" in result.message
+    bound = TIMEOUTS["server_timeout"] + 3 * TIMEOUTS["prediction_timeout"] + SLACK
+    assert detected < bound, detected
+    # The push under way when the server died may still finish its own motions (push, then
+    # return home); no new push starts.
+    assert len(steps) == 1, steps
+    print(f"FAULT dynamics_server SIGKILL after step 0, not restarted: failed cleanly "
+          f"({result.reason}: {result.message}) {detected:.1f} s after the kill")
+    cell.restart("dynamics_server", DYNAMICS)
+
+
+def test_camera_silence_stops_the_planner(cell) -> None:
+    # No scene clouds -> no fresh /sqpd/objects: the planner must not push on old ones.
+    events: dict[str, float] = {}
+
+    def on_step(step: int) -> None:
+        if step == 0:
+            events["killed"] = cell.kill("cloud_preprocessor")
+
+    result, steps = cell.run(2, on_step)
+    detected = time.monotonic() - events["killed"]
+    assert result.reason == "perception_timeout", f"{result.reason}: {result.message}"
+    assert len(steps) == 1, "a push was planned without a fresh observation"
+    assert detected < TIMEOUTS["perception_timeout"] + TIMEOUTS["execution_timeout"] + SLACK
+    print(f"FAULT camera silent (cloud_preprocessor SIGKILL) after step 0: failed cleanly "
+          f"({result.reason}: {result.message}) {detected:.1f} s after the kill")
+    cell.restart("cloud_preprocessor", {})
+
+
+def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
+    events: dict[str, float] = {}
+    seen = len(cell.trajectories)
+
+    def on_step(step: int) -> None:
+        if step == 0:
+            events["armed"] = time.monotonic()
+
+    def killer() -> bool:  # kill as soon as the second push's trajectory is out
+        if "armed" in events and "killed" not in events and len(cell.trajectories) >= seen + 2:
+            events["killed"] = cell.kill("push_executor")
+        return False
+
+    cell.client.node.create_timer(0.05, killer)
+    result, steps = cell.run(3, on_step)
+    assert "killed" in events, f"the run ended before a second push: {result.reason}"
+    detected = time.monotonic() - events["killed"]
+    assert result.reason == "execution_failed", f"{result.reason}: {result.message}"
+    assert detected < TIMEOUTS["execution_timeout"] + TIMEOUTS["server_timeout"] + SLACK
+    print(f"FAULT push_executor SIGKILL mid-push: failed cleanly ({result.reason}: "
+          f"{result.message}) {detected:.1f} s after the kill")
+    cell.restart("push_executor", {})
