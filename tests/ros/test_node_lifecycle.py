@@ -217,8 +217,8 @@ def test_an_unreadable_parameter_file_is_refused(launch, executable: str,
     proc = launch(executable, "--ros-args", "--params-file", str(params_file))
     assert proc.wait(60.0) == EXIT_BAD_PARAMETER, proc.log()
     log = proc.log()
-    assert "command line or parameter file refused: failed to initialize rcl: Couldn't parse " \
-        f"params file: '--params-file {params_file}'" in log, log
+    assert "rcl refused to start (command line, parameter file or security settings): failed " \
+        f"to initialize rcl: Couldn't parse params file: '--params-file {params_file}'" in log, log
     assert not any(sign in log for sign in UNCLEAN), log
 
 

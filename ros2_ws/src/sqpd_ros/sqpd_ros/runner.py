@@ -116,7 +116,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as err:
-        get_logger("sqpd").fatal(f"command line or parameter file refused: {_rcl_reason(err)}")
+        get_logger("sqpd").fatal(f"rcl refused to start (command line, parameter file or "
+                                 f"security settings): {_rcl_reason(err)}")
         sys.exit(EXIT_BAD_PARAMETER)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
