@@ -32,6 +32,12 @@ def register_bench(subparsers: argparse._SubParsersAction) -> None:
                    help="seconds every load client sends (default 60)")
     p.add_argument("--heavy", type=_count, default=0,
                    help="more load clients sending requests at the compute budget (default 0)")
+    p.add_argument("--soak", type=float, default=0.0, metavar="MINUTES",
+                   help="instead: repeat whole tasks through the node graph for MINUTES and "
+                        "record every node's memory after each trial (growth from the first "
+                        "trial, the warm-up, to the last); not a CI run")
+    p.add_argument("--soak-task", default="singulation",
+                   help="the task the soak repeats (default singulation)")
     p.add_argument("--json", type=Path, help="write the figures here")
     p.set_defaults(func=_run_bench)
 
@@ -68,6 +74,8 @@ def _run_bench(args: argparse.Namespace) -> int:
     from sqpd_core.provenance import write_json_atomic
     from sqpd_ros.bench import DEFAULT_SETTINGS, BenchConfig, LoadConfig, report_table, run_bench
 
+    if args.soak:
+        return _run_soak(args)
     if args.heavy and not args.clients:
         raise SystemExit("sqpd bench: --heavy needs --clients >= 1")
     if not (args.calls or args.clients):
@@ -78,6 +86,26 @@ def _run_bench(args: argparse.Namespace) -> int:
                                    settings=tuple(args.settings or DEFAULT_SETTINGS),
                                    calls=args.calls, load=load))
     print(report_table(report))
+    if args.json:
+        write_json_atomic(args.json, report)
+    return 0
+
+
+def _run_soak(args: argparse.Namespace) -> int:
+    from sqpd_core.provenance import write_json_atomic
+    from sqpd_ros.soak import run_soak
+    from sqpd_ros.task_command import TASKS
+
+    if args.soak < 0 or args.soak_task not in TASKS:
+        raise SystemExit(f"sqpd bench: --soak needs MINUTES > 0 and --soak-task one of {TASKS}")
+    report = run_soak(args.soak, task=args.soak_task, planner=args.backend)
+    soak = report["soak"]
+    print(f"soak: {soak['trials']} {soak['task']} trials in {soak['wall_s'] / 60:.1f} min, "
+          f"{soak['successes']} successes")
+    print("| node | RSS after warm-up [MiB] | at the end | growth | max |\n|---|---|---|---|---|")
+    for node, m in soak["memory_mb"].items():
+        print(f"| {node} | {m['after_warmup']:.0f} | {m['end']:.0f} | {m['growth']:+.1f} | "
+              f"{m['max']:.0f} |")
     if args.json:
         write_json_atomic(args.json, report)
     return 0
