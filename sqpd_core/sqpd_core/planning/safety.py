@@ -272,8 +272,10 @@ class SafetyEnvelope:
                                  [width, force, approach_distance, lift_height]])
         if values.shape != (11,) or not np.all(np.isfinite(values)):
             return f"pose, width, force, approach and lift must be finite, got {values.tolist()}"
-        if abs(float(np.linalg.norm(quaternion)) - 1.0) > 1e-3:
-            return f"orientation must be a unit quaternion, norm {np.linalg.norm(quaternion):.6f}"
+        with np.errstate(over="ignore"):  # a huge finite quaternion: norm inf, refused
+            norm = float(np.linalg.norm(quaternion))
+        if abs(norm - 1.0) > 1e-3:
+            return f"orientation must be a unit quaternion, norm {norm:.6f}"
         max_width = self.config.gripper.max_width
         if not 0.0 < width <= max_width:
             return f"width must be in (0, {max_width}] m, got {width}"
