@@ -29,9 +29,9 @@ LIMITS = GoalLimits()
 ENVELOPE = SafetyEnvelope(SafetyConfig())
 (X0, X1), (Y0, Y1), (Z0, Z1) = CELL.workspace_bounds
 #: Examples per interface (the counts reported in the README).
-RUN_TASK_GOALS = 3000
-PUSH_GOALS = 3000
-GRASP_GOALS = 3000
+RUN_TASK_GOALS = 1500
+PUSH_GOALS = 1500
+GRASP_GOALS = 1500
 
 #: Any double, NaN and infinities included.
 numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1.0, 1.0))

@@ -244,3 +244,22 @@ def test_cell_starts_every_node_with_the_shipped_file_logs_them_and_stops_cleanl
             assert f"{key}={value!r}" in lines[0], (key, lines[0])
     assert proc.stop(30.0) == 0, proc.log()
     assert not any(sign in proc.log() for sign in UNCLEAN), proc.log()
+
+
+@pytest.mark.parametrize("executable", EXECUTABLES)
+def test_every_executable_starts_with_the_shipped_file_logs_its_parameters_and_stops_cleanly(
+        launch, ros, executable: str, tmp_path: Path) -> None:
+    content = yaml.safe_load(PARAMS_FILE.read_text())
+    content["live_view"]["ros__parameters"].update(web_port=19290, grpc_port=19976)
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(content))
+    proc = launch(executable, "--ros-args", "--params-file", str(params_file))
+    assert ros.spin_until(lambda: executable in ros.node.get_node_names()
+                          or not proc.alive(), 120.0), proc.log()
+    expected = content[executable]["ros__parameters"]
+    assert _values(_cell_parameters(ros, executable)) == expected
+    assert ros.spin_until(lambda: f"[{executable}]: parameters: " in proc.log(), 30.0)
+    line = next(x for x in proc.log().splitlines() if f"[{executable}]: parameters: " in x)
+    assert all(f"{key}={value!r}" in line for key, value in expected.items()), line
+    assert proc.stop(30.0) == 0, proc.log()
+    assert not any(sign in proc.log() for sign in UNCLEAN), proc.log()
