@@ -200,8 +200,10 @@ class _Recorder:
     def _on_feedback(self, msg) -> None:
         fb = msg.feedback
         elapsed = time.monotonic() - self._t0
-        if self.first_push_s is None:
-            self.first_push_s = elapsed
+        if self.first_push_s is None:  # the push began its execution time before this
+            self.first_push_s = elapsed - fb.execution_ms / 1000
+            print(f"first push started {self.first_push_s:.0f} s after sqpd demo started",
+                  flush=True)
             if self._config.screenshot:
                 self.screenshot = subprocess.Popen(
                     [sys.executable, "-m", "sqpd_ros.browser", self._url,
