@@ -358,3 +358,20 @@ def test_mpc_keeps_a_box_off_the_table_edge(sqpdnet: DynamicsModel) -> None:
         reach[margin] = result.predicted[0, 0, 0, 3]
     assert reach[0.0] > x1 - 0.03 + EDGE_TOLERANCE
     assert reach[0.03] <= x1 - 0.03 + EDGE_TOLERANCE
+
+
+def test_no_grasp_puts_the_hand_above_the_workspace_box() -> None:
+    """A 4 x 4 x 16 cm standing box: its top grasp has the tool tip 2 cm below the top (z =
+    0.383 m) and the hand origin 10.34 cm above (0.486 m), over the workspace top (0.435 m),
+    which the executor's envelope refuses. Only side grasps remain; with a taller workspace
+    the top grasp is valid again."""
+    objects = boxes([(0.45, 0.0)], [(0.02, 0.02, 0.08)])
+    scene = scene_of(objects)
+    top_only = GraspPlanner(GraspConfig(kinds=(GraspKind.TOP,)))
+    assert top_only.best_grasps(scene, 0) == [None]
+    tall = CellGeometry(workspace_height=0.4)
+    choice = GraspPlanner(GraspConfig(kinds=(GraspKind.TOP,), cell=tall)).best_grasps(scene, 0)[0]
+    assert choice is not None and choice.hand[2, 3] > CELL.workspace_bounds[2][1]
+    side = GraspPlanner(GraspConfig()).best_grasps(scene, 0)[0]
+    assert side is not None and side.kind is GraspKind.SIDE
+    assert side.hand[2, 3] <= CELL.workspace_bounds[2][1]

@@ -15,7 +15,10 @@ inside the top face (top-down) or the approached face (side).
 A candidate is valid (eq. 15) when the open gripper (``max_width``) is collision-free on its
 approach (a straight line of ``approach_distance`` along the hand z axis into the grasp) against
 every recognised object, the target included (the fingers straddle it, the palm stays above
-it), and the table (:mod:`sqpd_core.planning.gripper`), and when the hand pose has an inverse
+it), and the table (:mod:`sqpd_core.planning.gripper`), when the hand origin lies inside the
+workspace box (``cell``; the executor's safety envelope refuses any other grasp goal before
+planning, :meth:`~sqpd_core.planning.safety.SafetyEnvelope.grasp_goal_error`: a top grasp of an
+object taller than about 13 cm puts the hand above it), and when the hand pose has an inverse
 kinematics solution within the arm's joint limits (:mod:`sqpd_core.kinematics.ik`). Eq. 14's
 terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise.
 """
@@ -28,6 +31,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from sqpd_core.cell import CellGeometry
 from sqpd_core.kinematics.franka import ARM_IDS, FrankaArm, arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
 from sqpd_core.planning.gripper import CollisionConfig, Scene, sweep_collision, table_collision
@@ -53,6 +57,7 @@ class GraspConfig:
     arm_id: str = "panda"  # the arm whose IK and joint limits decide feasibility
     ik: IKConfig = field(default_factory=IKConfig)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
+    cell: CellGeometry = field(default_factory=CellGeometry)  # the box hand origins stay in
 
     def __post_init__(self) -> None:
         for name in ("max_opening", "grasp_depth", "approach_distance"):
@@ -162,7 +167,8 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, config: GraspConfig) ->
 
 
 def grasp_collision(scene: Scene, hand: np.ndarray, config: GraspConfig) -> np.ndarray:
-    """Whether grasps collide on their approach, open gripper, against every object and the table.
+    """Whether grasps collide on their approach, open gripper, against every object and the table,
+    or put the hand origin outside the workspace box.
 
     Args:
         scene: K scenes, one per grasp.
@@ -174,6 +180,7 @@ def grasp_collision(scene: Scene, hand: np.ndarray, config: GraspConfig) -> np.n
     width = config.collision.gripper.max_width
     k_count = len(hand)
     hit = table_collision(hand, width, scene.table_z, config.collision)
+    hit |= ~_in_box(hand[:, :3, 3], config.cell)
     approach = hand[:, :3, 2]
     everything = np.ones(scene.poses.shape[:2], dtype=bool)
     # The grasp pose alone first (cheap, rejects most in clutter), then the approach line.
@@ -184,6 +191,12 @@ def grasp_collision(scene: Scene, hand: np.ndarray, config: GraspConfig) -> np.n
     hit |= sweep_collision(start, approach, np.full(k_count, config.approach_distance), width,
                            scene, everything & ~hit[:, None], config.collision)
     return hit
+
+
+def _in_box(position: np.ndarray, cell: CellGeometry) -> np.ndarray:
+    """(K,) bool: whether positions (K, 3) [m] lie inside the workspace box (bounds included)."""
+    bounds = np.array(cell.workspace_bounds)  # (3, 2)
+    return np.all((position >= bounds[:, 0]) & (position <= bounds[:, 1]), axis=1)
 
 
 @dataclass(frozen=True)

@@ -190,7 +190,7 @@ class MPCPlanner(Node):
         self._grasp_force = param("grasp_force", 20.0, "grasp force of /sqpd/execute_grasp [N]",
                                   bounds=(0.1, 140.0))
         self._frame = arm_model(arm_id).base_frame
-        self._grasp_config = GraspConfig(arm_id=arm_id)
+        self._grasp_config = GraspConfig(arm_id=arm_id, cell=self._cell)
         self._grasp_planner: _TimedGraspPlanner | None = None
         self._objects: deque[SuperquadricArray] = deque(maxlen=OBJECTS_QOS.depth)
         self._refusals = RefusalLog(self.get_logger(), 5.0)
