@@ -47,6 +47,7 @@ from sqpd_interfaces.msg import SuperquadricArray
 from sqpd_ros.cell import DEFAULT_NODES
 from sqpd_ros.conversions import InputError, decode_base_cloud, superquadric_arrays
 from sqpd_ros.live_view import FEEDBACK_TOPIC
+from sqpd_ros.runner import use_own_domain
 from sqpd_ros.segmentation_node import CLOUD_QOS
 from sqpd_ros.task_goal import TASK_KINDS
 from sqpd_ros.task_trials import (
@@ -265,9 +266,7 @@ def _write_report(config: DemoConfig, record: dict, steps: list[dict], summary: 
 def run_demo(config: DemoConfig) -> int:
     """Bring the cell up, run the task once, report, bring it down; the exit status."""
     t0 = time.monotonic()
-    if "ROS_DOMAIN_ID" not in os.environ:
-        os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 232)
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_own_domain()
     trial = config.trial_config()
     config.out.mkdir(parents=True, exist_ok=True)
     params_file = config.out / "params.yaml"

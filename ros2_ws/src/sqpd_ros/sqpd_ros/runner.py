@@ -8,6 +8,7 @@ traceback).
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -208,3 +209,21 @@ def _log_parameters(node: Node) -> None:
 def _rcl_reason(err: RCLError) -> str:
     """The first line of rcl's message, without its source-file suffix."""
     return str(err).splitlines()[0].split(", at ")[0]
+
+
+#: DDS domains a run may pick for itself: 1..232 (0 is everyone's default; 232 is the highest
+#: domain id Fast DDS can map to UDP ports).
+_OWN_DOMAINS = 232
+
+
+def use_own_domain() -> int:
+    """Give this process (and the nodes it starts) a DDS domain of its own, localhost only,
+    unless ROS_DOMAIN_ID is set already: 1 + pid mod 232. Returns the domain in use.
+
+    A command that brings up a whole graph (``sqpd task``, ``sqpd demo``, the soak) must not
+    talk to another graph on the same machine or network.
+    """
+    if "ROS_DOMAIN_ID" not in os.environ:
+        os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % _OWN_DOMAINS)
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return int(os.environ["ROS_DOMAIN_ID"])

@@ -9,7 +9,6 @@ measured from the sample after it to the last one. Memory is the resident set si
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from sqpd_core.cell import CellGeometry
 from sqpd_core.planning.costs import GRASP_TASKS
 from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
 from sqpd_core.provenance import run_record, utc_now
+from sqpd_ros.runner import use_own_domain
 from sqpd_ros.task_goal import TASK_KINDS
 from sqpd_ros.task_trials import TrialConfig, _Client, _Graph, _start_graph, _trial, _wait_graph
 
@@ -48,9 +48,7 @@ def run_soak(minutes: float, task: str = "singulation", planner: str = "sqpdnet"
     """
     if minutes <= 0:
         raise ValueError(f"--soak minutes must be > 0, got {minutes}")
-    if "ROS_DOMAIN_ID" not in os.environ:
-        os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 232)
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_own_domain()
     config = TrialConfig(task=task, trials=MAX_TRIALS, seed=seed, planner=planner,
                          run_dir=run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
