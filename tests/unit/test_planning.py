@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from sqpd_core.cell import CellGeometry
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
 from sqpd_core.dynamics.registry import create_backend
+from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
 from sqpd_core.geometry import se2_pose
 from sqpd_core.kinematics.franka import arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
@@ -35,7 +36,7 @@ from sqpd_core.planning.gripper import (
     push_hand_poses,
 )
 from sqpd_core.planning.mpc import MPCConfig, plan_push
-from sqpd_core.planning.push_sampler import PushSamplerConfig
+from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates
 
 CELL = CellGeometry()
 TABLE_Z = CELL.table_z
@@ -375,3 +376,24 @@ def test_no_grasp_puts_the_hand_above_the_workspace_box() -> None:
     side = GraspPlanner(GraspConfig()).best_grasps(scene, 0)[0]
     assert side is not None and side.kind is GraspKind.SIDE
     assert side.hand[2, 3] <= CELL.workspace_bounds[2][1]
+
+
+def test_mpc_samples_no_push_starting_outside_the_workspace() -> None:
+    """A 4 cm box 4 cm from the +x end of the workspace: 3 of the 4 standoffs of the push
+    towards -x (and some diagonals) start beyond x = 0.661 m, which the executor refuses; the
+    MPC leaves them out of its candidates (horizon 1: every valid candidate once)."""
+    (x0, x1), (y0, y1), (z0, z1) = CELL.workspace_bounds
+    objects = boxes([(x1 - 0.04, 0.0)], [(0.02, 0.02, 0.02)])
+    shapes = np.zeros(1, dtype=np.int64)
+    cands = push_candidates(objects.poses, objects.sizes, shapes, TABLE_Z, PushSamplerConfig())
+    inside = (cands.start[:, 0] <= x1) & (cands.start[:, 0] >= x0)
+    assert 0 < inside.sum() < len(cands)
+    task = Task(TaskKind.MOVING, goals=((0.4, 0.0),))
+    result = plan_push(create_backend("static"), objects, shapes, task, MPCConfig(),
+                       np.random.default_rng(0))
+    assert result is not None and len(result.actions) == inside.sum()
+    starts = resolve_pushes(result.actions[:, 0], ActionFrame.OBJECT_RELATIVE,
+                            np.broadcast_to(objects.poses, (len(result.actions), 1, 4, 4)),
+                            TABLE_Z).start
+    assert np.all((starts[:, 0] >= x0) & (starts[:, 0] <= x1))
+    assert np.all((starts[:, 1] >= y0) & (starts[:, 1] <= y1))

@@ -4,14 +4,16 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
 
 1. The first push of every sequence is drawn from the push candidates of appendix D.1
    (:func:`~sqpd_core.planning.push_sampler.push_candidates`), after the gripper sweep check of
-   appendix C.3 (:func:`~sqpd_core.planning.gripper.push_collision`) rejected the colliding ones.
+   appendix C.3 (:func:`~sqpd_core.planning.gripper.push_collision`) rejected the colliding ones
+   and those starting outside the workspace box (the executor's safety envelope refuses them).
    The object is drawn uniformly among the objects that have a valid candidate (never the target
    in interactive moving), then a candidate uniformly among that object's. With horizon 1 and
    at most K valid candidates, every valid candidate is evaluated once instead.
 2. Later pushes (horizon > 1) are object-relative rows drawn on the same grid (object,
    direction, height, standoff index) against the object's *predicted* pose: their standoff is
    the predicted footprint's support plus the sampler's clearance and steps. Each is checked on
-   its predicted scene; a sequence is cut before its first colliding push. Heights follow the
+   its predicted scene; a sequence is cut before its first colliding push (or one starting
+   outside the workspace box). Heights follow the
    sampler's rules, its tipping rule (``tip_ratio``) included, on the predicted pose.
 3. All K sequences of a step go through the dynamics model in one batched ``predict`` call.
 4. Costs (:mod:`sqpd_core.planning.costs`) on the predicted poses, infinite where the workspace
@@ -96,6 +98,13 @@ class MPCResult:
     num_rejected: int
 
 
+def _start_in_workspace(start: np.ndarray, cell: CellGeometry) -> np.ndarray:
+    """(K,) bool: whether push points (K, 3) [m] lie in the workspace box, bounds included (the
+    executor's safety envelope refuses any other push goal, SafetyEnvelope.push_goal_error)."""
+    bounds = np.array(cell.workspace_bounds)  # (3, 2)
+    return np.all((start >= bounds[:, 0]) & (start <= bounds[:, 1]), axis=1)
+
+
 def _pushable(task: Task, n: int) -> np.ndarray:
     """(N,) bool: the objects a push may aim at (never the target of interactive moving)."""
     allowed = np.ones(n, dtype=bool)
@@ -115,6 +124,7 @@ def _first_pushes(objects: ObjectSet, shape_class: np.ndarray, task: Task, confi
     scene = Scene(np.broadcast_to(objects.poses, (len(yaw), *objects.poses.shape)),
                   objects.sizes, objects.e1, objects.e2, objects.table_z)
     hit = push_collision(scene, shape_class, start, yaw, index, config.collision)
+    hit |= ~_start_in_workspace(start, config.cell)
     index, start, yaw = index[~hit], start[~hit], yaw[~hit]
     if len(yaw) == 0:
         return np.zeros((0, 4)), int(keep.sum()), int(hit.sum())
@@ -202,6 +212,7 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
             scene = Scene(poses, objects.sizes, objects.e1, objects.e2, objects.table_z)
             valid &= ~push_collision(scene, shape_class, push.start, push.yaw,
                                      rows[:, 0].astype(np.int64), config.collision)
+            valid &= _start_in_workspace(push.start, config.cell)
         nxt = model.predict(poses, objects, push)
         poses = np.where(valid[:, None, None, None], nxt, poses)
         valid_steps += valid
