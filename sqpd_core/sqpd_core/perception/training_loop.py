@@ -19,13 +19,15 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
-import torch
 from tqdm.auto import tqdm
 
 from sqpd_core.provenance import utc_now, write_json_atomic
+
+if TYPE_CHECKING:  # torch is imported where it runs: `sqpd --help` reads LoopConfig
+    import torch
 
 logger = logging.getLogger(__name__)
 
@@ -117,6 +119,8 @@ def train_task(task: TrainingTask, config: LoopConfig, out_dir: Path,
         The log: provenance, ``history`` (one entry per validation), ``best``, ``steps``,
         ``total_steps``, ``train_time_s`` (all invocations), ``wall_time_s`` (this one).
     """
+    import torch
+
     started = time.perf_counter()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -150,6 +154,8 @@ def _total_steps(task: TrainingTask, config: LoopConfig) -> int:
 def _load_or_start(task: TrainingTask, config: LoopConfig, last: Path | None
                    ) -> dict[str, Any]:
     """The optimiser and the loop state, fresh or restored from ``last`` (weights too)."""
+    import torch
+
     optimizer = torch.optim.Adam(task.net.parameters(), lr=config.lr)
     state: dict[str, Any] = {"optimizer": optimizer, "step": 0, "history": [],
                              "train_time_s": 0.0, "best": None}
@@ -238,6 +244,8 @@ def _checkpoint(task: TrainingTask, config: LoopConfig, out_dir: Path,
 
 def _save(path: Path, payload: Mapping[str, Any]) -> None:
     """torch.save atomically (temp file + rename)."""
+    import torch
+
     tmp = path.with_name(f".{path.name}.tmp")
     torch.save(dict(payload), tmp)
     tmp.replace(path)
