@@ -25,7 +25,8 @@ SRC = Path(__file__).resolve().parents[2] / "ros2_ws" / "src"
 ROSDEP_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml", "tqdm": "python3-tqdm",
                "scipy": "python3-scipy", "matplotlib": "python3-matplotlib"}
 #: Modules that come from pip only (requirements/python.txt); rosdep has no key for them.
-PIP_ONLY = {"sqpd_core", "sim_bridge", "torch", "pybullet", "open3d", "pinocchio"}
+PIP_ONLY = {"sqpd_core", "sim_bridge", "torch", "pybullet", "open3d", "pinocchio", "rerun",
+            "selenium"}
 #: Dependency tags that are installed at run time.
 RUN_TAGS = ("depend", "exec_depend")
 

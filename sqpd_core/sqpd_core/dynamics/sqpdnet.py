@@ -356,15 +356,49 @@ def predict_scene_motion(
     if device.type != "cpu":
         egos = EgoBatch(egos.ego.to(device), egos.objects.to(device),
                         egos.object_mask.to(device), egos.action.to(device))
+    rows = egos.ego.shape[0]
+    if bf16:  # a few batch shapes only: see bucket_rows
+        egos = _pad_rows(egos, bucket_rows(rows))
     with torch.inference_mode():
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
             position, direction = predict_deltas(net, normalization, egos)
-        position, direction = position.double(), direction.double()
+        position, direction = position[:rows].double(), direction[:rows].double()
         dtheta = torch.atan2(direction[:, 1], direction[:, 0])
         motion = torch.cat([position, dtheta[:, None]], dim=1).cpu().numpy()
     out = np.full((*features.mask.shape, 3), np.nan)
     out[features.mask.numpy()] = motion
     return out
+
+
+def bucket_rows(rows: int) -> int:
+    """The batch size ``rows`` egos are padded to under bfloat16: ``rows`` up to 64, above it
+    the next multiple of a quarter of the power of two below it (at most 25 % padding, at most
+    4 sizes per doubling).
+
+    Why: oneDNN builds and keeps bfloat16 kernels per input shape. A planner's requests have a
+    different K almost every call, and a server that ran them unpadded grew by ~30 MB per
+    task trial (353 -> 935 MB RSS over a 30-minute soak; 296 -> 1305 MB after 300 in-process
+    calls of random K, flat for float32 or a fixed K). Each batch size kept costs ~9 MB, so
+    the sizes must be few: with these buckets the same 300 calls end at ~450 MB, and the growth
+    stops once every bucket has been seen.
+    """
+    if rows <= 64:
+        return rows
+    step = 1 << (rows.bit_length() - 3)
+    return -(-rows // step) * step
+
+
+def _pad_rows(egos: EgoBatch, rows: int) -> EgoBatch:
+    """``egos`` with copies of its first row appended up to ``rows`` (outputs of the copies
+    are dropped; every row is computed on its own, so the real rows are unchanged)."""
+    extra = rows - egos.ego.shape[0]
+    if extra <= 0:
+        return egos
+
+    def pad(t: torch.Tensor) -> torch.Tensor:
+        return torch.cat([t, t[:1].expand(extra, *t.shape[1:])])
+
+    return EgoBatch(pad(egos.ego), pad(egos.objects), pad(egos.object_mask), pad(egos.action))
 
 
 class LearnedDynamics:
