@@ -26,6 +26,7 @@ from sqpd_bringup.cell_graph import (
     cell_nodes,
     load_hand_to_camera,
     parse_cell_args,
+    viewer_node,
 )
 
 from sqpd_core.kinematics.franka import FrankaArm
@@ -125,8 +126,9 @@ def test_cell_nodes_are_executables_with_known_parameters(simulated: bool) -> No
 
 
 def test_sim_starts_every_node_of_the_parameter_file() -> None:
-    specs = cell_nodes(CellArgs(arm_id="panda", use_sim_time=True), simulated=True)
-    assert {s.name for s in specs} == set(PARAMS)
+    args = CellArgs(arm_id="panda", use_sim_time=True)
+    specs = cell_nodes(args, simulated=True)
+    assert {s.name for s in specs} | {viewer_node(args).name} == set(PARAMS)
     # Nothing set: the parameter file's values stand (only the arm and the clock are set).
     assert all(set(s.overrides) <= {"use_sim_time", "arm_id"} for s in specs)
 

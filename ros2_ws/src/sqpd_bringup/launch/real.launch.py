@@ -3,6 +3,7 @@ drivers: the `real` image of docker/).
 
     ros2 launch sqpd_bringup real.launch.py robot_ip:=<FR3 IP> hand_to_camera_file:=<YAML>
         [camera_mode:=NFOV_2X2BINNED] [table_z:=<m>] [use_fake_hardware:=false] [rviz:=false]
+        [live_view:=false]
 
 Starts, in place of the simulation:
 
@@ -30,7 +31,7 @@ from launch.launch_description_sources import PythonLaunchDescriptionSource
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
-from sqpd_bringup.cell_graph import cell_nodes, parse_bool, parse_cell_args
+from sqpd_bringup.cell_graph import cell_nodes, parse_bool, parse_cell_args, viewer_node
 
 SHARE = get_package_share_directory("sqpd_bringup")
 #: The cell's MoveGripper action on the real cell (served by sqpd_franka_adapter).
@@ -70,6 +71,10 @@ ARGUMENTS = [
     DeclareLaunchArgument(
         "rviz", default_value="false", choices=["true", "false"],
         description="start RViz with rviz/sqpd.rviz (cloud, segments, superquadrics, poses)"),
+    DeclareLaunchArgument(
+        "live_view", default_value="false", choices=["true", "false"],
+        description="start live_view: the cell in a browser (rerun's web viewer on port 9090; "
+                    "the node logs the URL)"),
 ]
 
 
@@ -113,6 +118,11 @@ def _cell(context):
     actions += [Node(package=spec.package, executable=spec.executable, name=spec.name,
                      parameters=[params_file, spec.overrides], output="screen")
                 for spec in cell_nodes(args, simulated=False)]
+    if parse_bool("live_view", arg("live_view")):
+        viewer = viewer_node(args)
+        actions.append(Node(package=viewer.package, executable=viewer.executable,
+                            name=viewer.name, parameters=[params_file, viewer.overrides],
+                            output="screen"))
     if parse_bool("rviz", arg("rviz")):
         actions.append(Node(package="rviz2", executable="rviz2", name="rviz2",
                             arguments=["--display-config",

@@ -1,7 +1,7 @@
 """The SQPD cell on the simulated Franka Panda + wrist Azure Kinect (full ROS 2 installs).
 
     ros2 launch sqpd_bringup sim.launch.py [use_sim_time:=true] [hand_to_camera_file:=FILE]
-                                           [rviz:=true] [params_file:=FILE]
+                                           [rviz:=true] [live_view:=true] [params_file:=FILE]
 
 Starts sim_bridge (PyBullet: /points2, /joint_states, the arm's joint_trajectory topic, the
 gripper action) and the cell's nodes: cloud_preprocessor, segmentation, recognition,
@@ -17,7 +17,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from sqpd_bringup.cell_graph import cell_nodes, parse_bool, parse_cell_args
+from sqpd_bringup.cell_graph import cell_nodes, parse_bool, parse_cell_args, viewer_node
 
 SHARE = get_package_share_directory("sqpd_bringup")
 ARGUMENTS = [
@@ -40,6 +40,10 @@ ARGUMENTS = [
     DeclareLaunchArgument(
         "rviz", default_value="false", choices=["true", "false"],
         description="start RViz with rviz/sqpd.rviz (cloud, segments, superquadrics, poses)"),
+    DeclareLaunchArgument(
+        "live_view", default_value="false", choices=["true", "false"],
+        description="start live_view: the cell in a browser (rerun's web viewer on port 9090; "
+                    "the node logs the URL)"),
 ]
 
 
@@ -53,6 +57,11 @@ def _cell(context):
     actions = [Node(package=spec.package, executable=spec.executable, name=spec.name,
                     parameters=[params_file, spec.overrides], output="screen")
                for spec in cell_nodes(args, simulated=True)]
+    if parse_bool("live_view", arg("live_view")):
+        viewer = viewer_node(args)
+        actions.append(Node(package=viewer.package, executable=viewer.executable,
+                            name=viewer.name, parameters=[params_file, viewer.overrides],
+                            output="screen"))
     if parse_bool("rviz", arg("rviz")):
         actions.append(Node(package="rviz2", executable="rviz2", name="rviz2",
                             arguments=["--display-config",

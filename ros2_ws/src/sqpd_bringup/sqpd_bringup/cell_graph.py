@@ -32,6 +32,8 @@ CAMERA_MOUNT_NODES = ("sim_bridge", "cloud_preprocessor")
 CAMERA_FRAME = "depth_camera_link"
 #: Package of every SQPD node executable.
 NODES_PACKAGE = "sqpd_ros"
+#: The browser 3D view: the launch files start it with live_view:=true (the cell runs without).
+VIEWER_NODE = "live_view"
 
 
 class LaunchArgumentError(ValueError):
@@ -91,6 +93,12 @@ def cell_nodes(args: CellArgs, *, simulated: bool) -> list[NodeSpec]:
             overrides["gripper_action"] = args.gripper_action
         specs.append(NodeSpec(NODES_PACKAGE, name, name, overrides))
     return specs
+
+
+def viewer_node(args: CellArgs) -> NodeSpec:
+    """live_view (rerun's browser view of the cell) with the arm and the clock of ``args``."""
+    return NodeSpec(NODES_PACKAGE, VIEWER_NODE, VIEWER_NODE,
+                    {"use_sim_time": args.use_sim_time, "arm_id": args.arm_id})
 
 
 def parse_bool(name: str, text: str) -> bool:
