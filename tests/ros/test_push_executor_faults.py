@@ -7,6 +7,7 @@ states are fresh again.
 
 from __future__ import annotations
 
+import re
 import time
 
 import numpy as np
@@ -68,20 +69,27 @@ def test_silent_joint_states_stop_the_arm_and_abort_the_push(launch, ros) -> Non
     outcome = result.result().result
     assert not outcome.success
     assert outcome.message.startswith("stale /joint_states: none for"), outcome.message
-    stops = [(t, m) for t, m in trajectories[1:]]
+    # The stop goes out on the trajectory topic as the result goes out: either may come first.
+    assert ros.spin_until(lambda: len(trajectories) >= 2, 10.0), "no stop trajectory"
+    ros.spin_until(lambda: False, 0.5)
+    stops = trajectories[1:]
     assert len(stops) == 1, f"expected one stop trajectory, got {len(stops)}"
     stop_at, stop = stops[0]
+    # How long the executor had seen no joint state when it stopped the arm (its message).
+    # On a loaded machine the played states may already have stalled before the test stopped
+    # them: that is a silence too, and it must be caught the same way.
+    silent_s = float(re.search(r"none for ([0-9.]+) s", outcome.message).group(1))
     assert len(stop.points) == 1 and not any(stop.points[0].velocities)
     # The hold lies on the push trajectory's path (between its first and last joints).
     planned = np.array([p.positions for p in push_trajectory.points])
     hold = np.array(stop.points[0].positions)
     assert np.all(hold >= planned.min(axis=0) - 1e-9) and np.all(hold <= planned.max(axis=0)
                                                                  + 1e-9)
-    stopped_s = stop_at - silent_from
-    print(f"joint states silent -> stop sent after {stopped_s:.3f} s, goal aborted after "
-          f"{detected_s:.3f} s (max_joint_state_age {MAX_AGE} s)")
+    print(f"joint states silent {silent_s:.3f} s when the executor stopped the arm; stop "
+          f"received {stop_at - silent_from:.3f} s and the abort {detected_s:.3f} s after the "
+          f"test's last joint state (max_joint_state_age {MAX_AGE} s)")
     # Bounded: the age limit plus the watch period, with room for a loaded 2-core machine.
-    assert stopped_s < MAX_AGE + 2.0, stopped_s
+    assert MAX_AGE < silent_s < MAX_AGE + 2.0, silent_s
 
     # No new motion while the joint states stay silent.
     again = client.send_goal_async(ExecutePush.Goal(push=PUSH))
