@@ -185,3 +185,23 @@ def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
     print(f"FAULT push_executor SIGKILL mid-push: failed cleanly ({result.reason}: "
           f"{result.message}) {detected:.1f} s after the kill")
     cell.restart("push_executor", {})
+
+
+def test_a_sim_bridge_restart_mid_task_is_detected(cell) -> None:
+    # A new simulation restarts /clock at 0 (and drops another scene): the run must end, not
+    # wait for an observation "after the push" that its clock will not reach for minutes.
+    events: dict[str, float] = {}
+
+    def on_step(step: int) -> None:
+        if step == 0:
+            events["killed"] = cell.kill("sim_bridge")
+            cell.restart("sim_bridge", BRIDGE)
+            events["commands"] = len(cell.trajectories)
+
+    result, steps = cell.run(4, on_step)
+    detected = time.monotonic() - events["killed"]
+    assert result.reason == "clock_jumped", f"{result.reason}: {result.message}"
+    assert len(steps) == 1 and len(cell.trajectories) == events["commands"]
+    assert detected < TIMEOUTS["perception_timeout"] + SLACK, detected
+    print(f"FAULT sim_bridge SIGKILL + restart after step 0: failed cleanly ({result.reason}: "
+          f"{result.message}) {detected:.1f} s after the kill")

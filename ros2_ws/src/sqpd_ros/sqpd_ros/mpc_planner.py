@@ -94,6 +94,10 @@ UNCHANGED_TOLERANCE = 0.02
 GRASP_CLEARANCE = 0.02
 
 
+#: A node-clock step back larger than this ends a run: its clock source restarted [s].
+CLOCK_JUMP_BACK_S = 1.0
+
+
 class _Yield:
     """Awaiting it hands control back to the executor once (one spin of the node)."""
 
@@ -196,6 +200,7 @@ class MPCPlanner(Node):
         self._refusals = RefusalLog(self.get_logger(), 5.0)
         self._goals = 0
         self._active = False
+        self._clock_high = self._now_ns()  # latest node-clock time seen [ns]
         self.create_subscription(SuperquadricArray, "/sqpd/objects", self._on_objects,
                                  OBJECTS_QOS)
         self._push = ActionClient(self, ExecutePush, "/sqpd/execute_push")
@@ -226,13 +231,26 @@ class MPCPlanner(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
+    def _check_clock(self) -> None:
+        """End the run when the node clock went back by more than CLOCK_JUMP_BACK_S: the
+        /clock source (sim_bridge) restarted, so the scene is not the one planned on."""
+        now = self._now_ns()
+        if now < self._clock_high - round(CLOCK_JUMP_BACK_S * 1e9):
+            high, self._clock_high = self._clock_high, now
+            raise _RunEnded("clock_jumped", f"the node clock went back from {high / 1e9:.3f} s "
+                            f"to {now / 1e9:.3f} s: the simulation (the /clock source) "
+                            "restarted; the scene is not the one planned on")
+        self._clock_high = max(self._clock_high, now)
+
     async def _until(self, handle: ServerGoalHandle, ready, timeout: float) -> bool:
         """Spin until ``ready()`` (True) or ``timeout`` wall seconds (False); a cancel request
-        of the run ends it (:class:`_RunEnded` ``canceled``)."""
+        of the run ends it (:class:`_RunEnded` ``canceled``), and so does a clock that went
+        back (``clock_jumped``, see :meth:`_check_clock`)."""
         deadline = time.monotonic() + timeout
         while not ready():
             if handle.is_cancel_requested:
                 raise _RunEnded("canceled", "canceled by the client")
+            self._check_clock()
             if time.monotonic() > deadline:
                 return False
             await _Yield()
@@ -257,7 +275,7 @@ class MPCPlanner(Node):
             return self._finish(handle, _RunEnded("invalid_goal", str(err)), 0, [])
         if spec.kind in GRASP_TASKS and self._grasp_planner is None:
             self._grasp_planner = _TimedGraspPlanner(self._grasp_config)
-        after = self._now_ns()
+        after = self._clock_high = self._now_ns()  # a clock restart before the run is fine
         tracked: _Tracked | None = None
         failed: _Candidate | None = None
         failures = refusals = 0
