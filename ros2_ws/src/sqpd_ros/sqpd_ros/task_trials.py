@@ -60,6 +60,7 @@ from sqpd_interfaces.action import ExecutePush, RunTask
 from sqpd_interfaces.srv import PredictPush, ResetScene
 from sqpd_ros.client import call_service
 from sqpd_ros.conversions import superquadric_arrays
+from sqpd_ros.runner import use_own_domain
 from sqpd_ros.task_command import PLANNERS
 from sqpd_ros.task_goal import TASK_KINDS, default_target
 
@@ -456,9 +457,7 @@ def run_trials(config: TrialConfig) -> dict:
     Without ROS_DOMAIN_ID in the environment the run takes its own domain (1 + pid mod 232,
     localhost only), so it never shares a graph with another run or a test.
     """
-    if "ROS_DOMAIN_ID" not in os.environ:
-        os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 232)
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    domain = use_own_domain()
     config.run_dir.mkdir(parents=True, exist_ok=True)
     # Taken before the trials: the commit and tree state the nodes start from.
     provenance = run_record(data={"run_dir": config.run_dir}, seed=config.seed)
@@ -484,6 +483,6 @@ def run_trials(config: TrialConfig) -> dict:
         rclpy.try_shutdown(context=context)
         graph.stop()
     report = summarize(config, records)
-    report["ros_domain_id"] = int(os.environ["ROS_DOMAIN_ID"])
+    report["ros_domain_id"] = domain
     report["provenance"] = provenance
     return report
