@@ -23,7 +23,7 @@ test: setup  ## lint + type check + the whole pytest suite (unit, sim, ROS over 
 
 # `make demo TASK=moving SEED=3 DEMO_ARGS='--processes'`: see `sqpd demo --help`.
 TASK ?= singulation
-SEED ?= 0
+SEED ?= 1
 demo: setup  ## the whole cell on the simulated Franka runs TASK (default singulation), report in reports/demo/
 	@$(ENV) sqpd demo --task $(TASK) --seed $(SEED) --screenshot $(DEMO_ARGS)
 
