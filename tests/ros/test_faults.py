@@ -145,22 +145,24 @@ def test_planner_fails_cleanly_without_dynamics_server(cell) -> None:
     cell.restart("dynamics_server", DYNAMICS)
 
 
-def test_camera_silence_stops_the_planner(cell) -> None:
-    # No scene clouds -> no fresh /sqpd/objects: the planner must not push on old ones.
+@pytest.mark.parametrize("node", ["cloud_preprocessor", "segmentation", "recognition"])
+def test_a_dead_perception_node_stops_the_planner(cell, node: str) -> None:
+    # No scene clouds, segments or objects -> no fresh /sqpd/objects: the planner must not push
+    # on old ones (cloud_preprocessor dead is the camera falling silent).
     events: dict[str, float] = {}
 
     def on_step(step: int) -> None:
         if step == 0:
-            events["killed"] = cell.kill("cloud_preprocessor")
+            events["killed"] = cell.kill(node)
 
     result, steps = cell.run(2, on_step)
     detected = time.monotonic() - events["killed"]
     assert result.reason == "perception_timeout", f"{result.reason}: {result.message}"
     assert len(steps) == 1, "a push was planned without a fresh observation"
     assert detected < TIMEOUTS["perception_timeout"] + TIMEOUTS["execution_timeout"] + SLACK
-    print(f"FAULT camera silent (cloud_preprocessor SIGKILL) after step 0: failed cleanly "
-          f"({result.reason}: {result.message}) {detected:.1f} s after the kill")
-    cell.restart("cloud_preprocessor", {})
+    print(f"FAULT {node} SIGKILL after step 0: failed cleanly ({result.reason}: "
+          f"{result.message}) {detected:.1f} s after the kill")
+    cell.restart(node, {})
 
 
 def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
