@@ -46,7 +46,7 @@ from sqpd_interfaces.action import RunTask
 from sqpd_interfaces.msg import SuperquadricArray
 from sqpd_ros.cell import DEFAULT_NODES
 from sqpd_ros.conversions import InputError, decode_base_cloud, superquadric_arrays
-from sqpd_ros.live_view import FEEDBACK_TOPIC
+from sqpd_ros.live_view import FEEDBACK_TOPIC, viewer_url
 from sqpd_ros.runner import use_own_domain
 from sqpd_ros.segmentation_node import CLOUD_QOS
 from sqpd_ros.task_goal import TASK_KINDS
@@ -271,8 +271,7 @@ def run_demo(config: DemoConfig) -> int:
     config.out.mkdir(parents=True, exist_ok=True)
     params_file = config.out / "params.yaml"
     params_file.write_text(yaml.safe_dump(demo_parameters(config, trial), sort_keys=False))
-    url = (f"http://127.0.0.1:{config.web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A"
-           f"{config.grpc_port}%2Fproxy")
+    url = viewer_url(config.web_port, config.grpc_port)
     mode = "one process per node" if config.processes else "the single-process cell"
     print(f"sqpd demo: {config.task} with the {config.planner} planner, {trial.objects} "
           f"{config.object_set} objects, seed {config.seed}; {mode}, node logs in "

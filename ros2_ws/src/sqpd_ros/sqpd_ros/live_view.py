@@ -97,7 +97,7 @@ class LiveView(Node):
             rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc)
         except RuntimeError as err:
             raise ParameterError(self, "web_port", web_port, f"a free port ({err})") from None
-        self.url = f"http://127.0.0.1:{web_port}/?url={quote(grpc, safe='')}"
+        self.url = viewer_url(web_port, grpc_port)
         self.create_subscription(PointCloud2, "/sqpd/scene_cloud", self._on_scene, CLOUD_QOS)
         self.create_subscription(PointCloud2, "/sqpd/segmented_cloud", self._on_segments,
                                  CLOUD_QOS)
@@ -185,6 +185,12 @@ class LiveView(Node):
         return rr.Mesh3D(vertex_positions=np.concatenate(vertices),
                          triangle_indices=np.concatenate(faces),
                          vertex_colors=np.concatenate(colours).astype(np.uint8))
+
+
+def viewer_url(web_port: int, grpc_port: int, host: str = "127.0.0.1") -> str:
+    """The page a browser opens: the web viewer, told where the recording stream is."""
+    stream = f"rerun+http://{host}:{grpc_port}/proxy"
+    return f"http://{host}:{web_port}/?url={quote(stream, safe='')}"
 
 
 def _layout(cell: CellGeometry) -> rrb.Blueprint:
