@@ -11,6 +11,8 @@ export PATH="$VIRTUAL_ENV/bin:$PATH"
 export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export CMAKE_PREFIX_PATH="$VIRTUAL_ENV${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# Fast DDS transports sized for point clouds (the file says why); an exported profile wins.
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_sqpd_root/ros2_ws/src/sqpd_bringup/config/fastdds.xml}"
 # shellcheck disable=SC1091
 COLCON_CURRENT_PREFIX="$_sqpd_root/ros2_ws/install" . "$_sqpd_root/ros2_ws/install/local_setup.sh"
 # ament_python executables land in install/<pkg>/lib/<pkg>/ (where `ros2 run` looks); put them on PATH too.

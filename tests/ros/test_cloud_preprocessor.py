@@ -213,6 +213,38 @@ def test_refusals_are_logged_once_per_period(launch, ros) -> None:
     assert node.log().count("ignored /joint_states message") == 1, node.log()
 
 
+#: Full-resolution clouds, one at a time: how many must arrive whole.
+WHOLE_CLOUDS = 10
+WHOLE_PERIOD_S = 0.5  # [s] between them: the node has processed the one before
+
+
+def test_full_resolution_clouds_arrive_whole(launch, ros) -> None:
+    """Best-effort 1.5 MB clouds are not lost in transport: the cell's Fast DDS profile
+    (sqpd_bringup/config/fastdds.xml, set by env.sh) sizes shared memory and UDP buffers for
+    them. With Fast DDS's built-in transports 1-3 of every 5 arrived here."""
+    node = launch("cloud_preprocessor")
+    scene = _scene_clouds(ros)
+    clouds = ros.node.create_publisher(PointCloud2, "/points2", RELIABLE)
+    states = ros.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    assert ros.spin_until(lambda: clouds.get_subscription_count() > 0
+                          and states.get_subscription_count() > 0, 60.0), node.log()
+    names = list(ARM.joint_names)
+
+    def send() -> PointCloud2:
+        header = Header(stamp=ros.node.get_clock().now().to_msg(), frame_id=CAMERA_FRAME)
+        states.publish(_joint_state(header, names))
+        return _good_cloud(header, FLOOD_SHAPE)
+
+    assert _publish_until(ros, clouds, send(), lambda: scene), node.log()  # matched both ways
+    scene.clear()
+    for _ in range(WHOLE_CLOUDS):
+        clouds.publish(send())
+        ros.spin_until(lambda: False, WHOLE_PERIOD_S)
+    ros.spin_until(lambda: len(scene) >= WHOLE_CLOUDS, 5.0)
+    assert len(scene) >= WHOLE_CLOUDS - 1, (
+        f"{len(scene)} of {WHOLE_CLOUDS} clouds arrived:\n{node.log()}")
+
+
 #: The flood: full-resolution clouds (the Kinect's NFOV 2x2 binned 288 x 320, as the sim
 #: renders) at the Kinect's top rate, for this long.
 FLOOD_SHAPE = (288, 320)

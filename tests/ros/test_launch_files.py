@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import ast
 import math
+import os
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
@@ -24,6 +26,7 @@ from sqpd_bringup.cell_graph import (
     CellArgs,
     LaunchArgumentError,
     cell_nodes,
+    fastdds_profile,
     load_hand_to_camera,
     parse_cell_args,
     viewer_node,
@@ -260,6 +263,20 @@ def test_adapter_parameter_file_lists_what_the_node_declares() -> None:
 
 
 # ---------------------------------------------------------------------------- installed files
+def test_fastdds_profile_is_the_shipped_one_unless_the_environment_names_one() -> None:
+    share = get_package_share_directory("sqpd_bringup")
+    variable, path = fastdds_profile(share, {})
+    assert variable == "FASTRTPS_DEFAULT_PROFILES_FILE" and Path(path).is_file()
+    assert fastdds_profile(share, {variable: "/etc/mine.xml"}) == (variable, "/etc/mine.xml")
+    assert os.environ.get(variable) == str(BRINGUP / "config" / "fastdds.xml"), "env.sh sets it"
+    ns = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(path).getroot()
+    defined = {e.text for e in root.iterfind(".//dds:transport_descriptor/dds:transport_id", ns)}
+    used = {e.text for e in root.iterfind(".//dds:userTransports/dds:transport_id", ns)}
+    assert used == defined == {"sqpd_shm", "sqpd_udp"}
+    assert root.find(".//dds:participant", ns).get("is_default_profile") == "true"
+
+
 def test_share_directory_holds_launch_config_and_rviz() -> None:
     share = Path(get_package_share_directory("sqpd_bringup"))
     for relative in ("launch/sim.launch.py", "launch/real.launch.py", "rviz/sqpd.rviz",

@@ -26,12 +26,23 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction
+from launch.actions import (
+    DeclareLaunchArgument,
+    IncludeLaunchDescription,
+    OpaqueFunction,
+    SetEnvironmentVariable,
+)
 from launch.launch_description_sources import PythonLaunchDescriptionSource
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
-from sqpd_bringup.cell_graph import cell_nodes, parse_bool, parse_cell_args, viewer_node
+from sqpd_bringup.cell_graph import (
+    cell_nodes,
+    fastdds_profile,
+    parse_bool,
+    parse_cell_args,
+    viewer_node,
+)
 
 SHARE = get_package_share_directory("sqpd_bringup")
 #: The cell's MoveGripper action on the real cell (served by sqpd_franka_adapter).
@@ -132,4 +143,5 @@ def _cell(context):
 
 
 def generate_launch_description() -> LaunchDescription:
-    return LaunchDescription([*ARGUMENTS, OpaqueFunction(function=_cell)])
+    return LaunchDescription([SetEnvironmentVariable(*fastdds_profile(SHARE, dict(os.environ))),
+                              *ARGUMENTS, OpaqueFunction(function=_cell)])

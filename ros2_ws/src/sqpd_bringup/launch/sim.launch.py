@@ -14,10 +14,16 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from sqpd_bringup.cell_graph import cell_nodes, parse_bool, parse_cell_args, viewer_node
+from sqpd_bringup.cell_graph import (
+    cell_nodes,
+    fastdds_profile,
+    parse_bool,
+    parse_cell_args,
+    viewer_node,
+)
 
 SHARE = get_package_share_directory("sqpd_bringup")
 ARGUMENTS = [
@@ -72,4 +78,5 @@ def _cell(context):
 
 
 def generate_launch_description() -> LaunchDescription:
-    return LaunchDescription([*ARGUMENTS, OpaqueFunction(function=_cell)])
+    return LaunchDescription([SetEnvironmentVariable(*fastdds_profile(SHARE, dict(os.environ))),
+                              *ARGUMENTS, OpaqueFunction(function=_cell)])

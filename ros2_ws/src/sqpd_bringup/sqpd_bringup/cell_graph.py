@@ -34,6 +34,17 @@ CAMERA_FRAME = "depth_camera_link"
 NODES_PACKAGE = "sqpd_ros"
 #: The browser 3D view: the launch files start it with live_view:=true (the cell runs without).
 VIEWER_NODE = "live_view"
+#: The variable Fast DDS 2.x (ROS 2 Jazzy) reads its default participant profile from.
+FASTDDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+#: The cell's Fast DDS profile in the package's config/ (transports sized for point clouds).
+FASTDDS_PROFILE_FILE = "fastdds.xml"
+
+
+def fastdds_profile(share_dir: str, environ: dict[str, str]) -> tuple[str, str]:
+    """(variable, path) for the launched processes: the profile ``environ`` names already, else
+    ``config/fastdds.xml`` under ``share_dir`` (the package's share directory)."""
+    default = str(Path(share_dir) / "config" / FASTDDS_PROFILE_FILE)
+    return FASTDDS_PROFILE_VARIABLE, environ.get(FASTDDS_PROFILE_VARIABLE, default)
 
 
 class LaunchArgumentError(ValueError):
