@@ -17,6 +17,8 @@ def _object_range(text: str) -> tuple[int, int]:
 
 def register_generate(subparsers: argparse._SubParsersAction) -> None:
     """``sqpd generate``: simulated push tuples (appendix D.1), seeded, parallel, resumable."""
+    from sim_bridge.cell.domains import DOMAINS  # no pybullet: fine for --help
+
     p = subparsers.add_parser(
         "generate", help="generate push tuples in the simulated cell",
         description="Generate push tuples in the PyBullet cell (appendix D.1). Re-running with "
@@ -32,6 +34,11 @@ def register_generate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="parallel simulator processes")
     p.add_argument("--pushes", type=int, default=20, help="most pushes per sequence (default 20)")
     p.add_argument("--no-cloud", action="store_true", help="do not store the labelled cloud")
+    p.add_argument("--domain", choices=list(DOMAINS), default="train",
+                   help="cell profile (physics, camera, push speed): train = the cell the "
+                        "shipped models were trained on (default); shifted = the held-out "
+                        "'other cell' (other frictions, masses, centres of mass, push speed, "
+                        "depth noise) for fine-tuning evaluation")
     p.add_argument("--json", type=Path, help="write the run's figures (tuples/s, ...) here")
     p.set_defaults(func=_run_generate)
 
@@ -44,7 +51,8 @@ def _run_generate(args: argparse.Namespace) -> int:
 
     config = GenerateConfig(tuples=args.tuples, min_objects=args.objects[0],
                             max_objects=args.objects[1], object_set=args.object_set,
-                            seed=args.seed, pushes=args.pushes, store_cloud=not args.no_cloud)
+                            seed=args.seed, pushes=args.pushes, store_cloud=not args.no_cloud,
+                            domain=args.domain)
     report = generate(args.out, config, workers=args.workers)
     rate = report.written / report.wall_time if report.wall_time > 0 else 0.0
     from sqpd_core.provenance import run_record, write_json_atomic

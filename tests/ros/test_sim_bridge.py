@@ -17,6 +17,7 @@ from sqpd_core import pointcloud2 as pc2
 from sqpd_interfaces.action import MoveGripper
 from sqpd_interfaces.srv import ResetScene
 from sqpd_ros.conversions import cloud_buffer
+from sqpd_ros.runner import EXIT_BAD_PARAMETER
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 
@@ -222,3 +223,14 @@ def test_object_poses_are_the_reset_scene(sim, ros) -> None:
                                    [p.x, p.y, p.z], atol=1e-3)
         o = pose.orientation
         assert abs(np.dot([o.x, o.y, o.z, o.w], [q.x, q.y, q.z, q.w])) > 1 - 1e-5
+
+
+def test_domain_parameter_picks_the_cell_and_refuses_unknown_names(launch, ros) -> None:
+    bad = launch("sim_bridge", "--ros-args", "-p", "domain:=lab")
+    assert bad.wait(60.0) == EXIT_BAD_PARAMETER, bad.log()
+    assert "parameter 'domain' = 'lab' refused; allowed: " in bad.log(), bad.log()
+    proc = launch("sim_bridge", "--ros-args", "-p", "domain:=shifted", "-p", "num_objects:=2")
+    clouds: list[PointCloud2] = []
+    ros.node.create_subscription(PointCloud2, "/points2", clouds.append, qos_profile_sensor_data)
+    assert ros.spin_until(lambda: clouds, 60.0), proc.log()
+    assert "sim_bridge up: shifted cell" in proc.log(), proc.log()

@@ -80,6 +80,12 @@ class CellConfig:
     object_spinning_friction: float = 0.002
     #: Lateral friction of the workspace table top (authors' value).
     table_lateral_friction: float = 1.0
+    #: Factor on every object's library mass (``ObjectSpec.mass``) [-]; 1 = the library's.
+    object_mass_scale: float = 1.0
+    #: Centre of mass of every object in its body frame, as a fraction of the half extents
+    #: along body x, y, z [-], each in [-0.5, 0.5] (so it stays well inside the object);
+    #: (0, 0, 0) = the geometric centre (uniform density).
+    object_com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: random_drop: side of the square the object centres are drawn in [m].
     placement_square: float = 0.2
     #: random_drop: minimum distance between two object centres in the xy plane [m].
@@ -125,6 +131,12 @@ class CellConfig:
         for name in ("object_lateral_friction", "object_spinning_friction",
                      "table_lateral_friction", "min_object_distance", "drop_clearance"):
             _non_negative(getattr(self, name), name)
+        _positive(self.object_mass_scale, "object_mass_scale")
+        _vector(self.object_com_offset, 3, "object_com_offset")
+        _require(all(-0.5 <= v <= 0.5 for v in self.object_com_offset), "object_com_offset",
+                 self.object_com_offset, "fractions of the half extents in [-0.5, 0.5]")
+        object.__setattr__(self, "object_com_offset",
+                           tuple(float(v) for v in self.object_com_offset))
         _require(_finite(self.gravity) and self.gravity < 0.0, "gravity", self.gravity,
                  "finite and < 0 (down along the base z axis)")
         _require(isinstance(self.solver_iterations, int) and self.solver_iterations > 0,

@@ -98,6 +98,8 @@ class SimWorld:
         self._robot = PandaRobot(c, config.robot)
         self._object_ids: list[int] = []
         self._object_specs: list[ObjectSpec] = []
+        #: Per object, (3,) float64 centre of mass in the body frame [m].
+        self._object_coms: list[FloatArray] = []
         self._steps = 0
         self._saved: dict[int, tuple[int, tuple[int, ...]]] = {}
         self._K = camera.intrinsics
@@ -209,8 +211,9 @@ class SimWorld:
         """Add objects at rest (to the objects already present).
 
         Boxes are ``GEOM_BOX`` with the spec's half extents, cylinders ``GEOM_CYLINDER``
-        (radius, height) along body z; mass from the spec, friction from the cell config,
-        colour from the object's index in the scene.
+        (radius, height) along body z; mass from the spec times ``object_mass_scale``, centre
+        of mass at ``object_com_offset`` x the half extents in the body frame, friction from
+        the cell config, colour from the object's index in the scene.
 
         Args:
             specs: N object specs.
@@ -234,12 +237,14 @@ class SimWorld:
                                                    height=height)
                 visual = c.createVisualShape(pybullet.GEOM_CYLINDER, radius=radius,
                                              length=height, rgbaColor=rgba)
+            com = np.asarray(cfg.object_com_offset) * spec.half_extents
             body = c.createMultiBody(
-                baseMass=spec.mass,
+                baseMass=spec.mass * cfg.object_mass_scale,
                 baseCollisionShapeIndex=collision,
                 baseVisualShapeIndex=visual,
                 basePosition=pose[:3, 3].tolist(),
                 baseOrientation=quat.tolist(),
+                baseInertialFramePosition=com.tolist(),
             )
             c.changeDynamics(
                 body, -1,
@@ -249,6 +254,7 @@ class SimWorld:
             )
             self._object_ids.append(body)
             self._object_specs.append(spec)
+            self._object_coms.append(com)
 
     def clear_objects(self) -> None:
         """Remove every object (snapshots taken with objects become unrestorable)."""
@@ -256,13 +262,23 @@ class SimWorld:
             self._client.removeBody(body)
         self._object_ids.clear()
         self._object_specs.clear()
+        self._object_coms.clear()
 
     def object_poses(self) -> FloatArray:
-        """(N, 4, 4) float64 object body poses in the base frame [m], in scene order."""
+        """(N, 4, 4) float64 object body poses in the base frame [m], in scene order.
+
+        The body frame is the geometric one (centred on the shape, axes along its extents),
+        also when the centre of mass is offset (``CellConfig.object_com_offset``).
+        """
         if not self._object_ids:
             return np.zeros((0, 4, 4))
+        # PyBullet reports the pose of the inertial (centre-of-mass) frame, whose axes are the
+        # body axes: the body origin is the centre of mass minus R @ the body-frame offset.
         states = [self._client.getBasePositionAndOrientation(b) for b in self._object_ids]
-        return pose_from_pos_quat([s[0] for s in states], [s[1] for s in states])
+        poses = pose_from_pos_quat([s[0] for s in states], [s[1] for s in states])
+        offsets = np.stack(self._object_coms)
+        poses[:, :3, 3] -= np.einsum("nij,nj->ni", poses[:, :3, :3], offsets)
+        return poses
 
     def random_drop(
         self,

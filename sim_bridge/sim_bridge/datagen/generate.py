@@ -19,6 +19,9 @@ temporaries of the killed run are deleted and the first unfinished sequence of e
 is simulated again from its own seed, which rewrites any of its tuples already on disk with the
 same bytes.
 
+The cell is the ``domain`` profile's (:mod:`sim_bridge.cell.domains`): its physics, its camera and
+its push speed; the default ``train`` is the cell the shipped models were trained on.
+
 Per sequence: drop 1–4 random objects (acceptance rules in :meth:`SimWorld.random_drop`), then
 up to ``pushes`` times: capture the labelled cloud at the capture pose, sample a push (up to
 ``max_tries`` candidates, each rejected and rolled back when a reject rule fires), store the
@@ -31,14 +34,14 @@ import json
 import time
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from sim_bridge.cell.config import CameraConfig, CellConfig
+from sim_bridge.cell.domains import DOMAINS, domain
 from sim_bridge.cell.world import SimWorld
 from sim_bridge.push import PushConfig, execute_push, push_tool_pose
 from sqpd_core.data.dataset import PushTuple, save_tuple
@@ -52,7 +55,8 @@ SET_CODES = {name: i for i, name in enumerate(OBJECT_SETS)}  # part of every seq
 
 #: The push primitive for data generation: collision-free transits teleported, an approach and
 #: retreat 0.22 m above the push point (clears the tallest library object, 0.20 m), and faster
-#: vertical moves. The push itself stays quasi-static (0.05 m/s over 10 via points).
+#: vertical moves. The push itself (10 via points) runs at the domain's push speed (train:
+#: 0.05 m/s, quasi-static), which replaces this config's.
 GENERATION_PUSH = PushConfig(fast_transit=True, approach_height=0.22, retreat_height=0.22,
                              descend_speed=0.3, retreat_speed=0.4, line_step=0.04)
 #: Tool positions above the push point [m] whose arm configuration is checked for contact with
@@ -73,6 +77,7 @@ class GenerateConfig:
     pushes: int = 20  # most pushes per sequence
     max_tries: int = 50  # push candidates tried per push before the sequence ends
     store_cloud: bool = True  # store the labelled 2048-point cloud of each tuple
+    domain: str = "train"  # cell profile (sim_bridge.cell.domains): physics, camera, push speed
 
     def __post_init__(self) -> None:
         if self.tuples < 1:
@@ -82,6 +87,8 @@ class GenerateConfig:
                              f"{self.min_objects}-{self.max_objects}")
         if self.object_set not in OBJECT_SETS:
             raise ValueError(f"object_set must be one of {OBJECT_SETS}, got {self.object_set!r}")
+        if self.domain not in DOMAINS:
+            raise ValueError(f"domain must be one of {tuple(DOMAINS)}, got {self.domain!r}")
         if self.pushes < 1 or self.max_tries < 1:
             raise ValueError(f"pushes and max_tries must be >= 1, got {self.pushes}, "
                              f"{self.max_tries}")
@@ -138,7 +145,9 @@ def simulate_sequence(config: GenerateConfig, sequence: int) -> list[PushTuple]:
     """Run one sequence in a fresh world; returns its tuples (possibly none)."""
     rng = sequence_rng(config, sequence)
     num_objects = config.counts[sequence % len(config.counts)]
-    cell, camera, push_config = CellConfig(), CameraConfig(), GENERATION_PUSH
+    profile = domain(config.domain)
+    cell, camera = profile.cell, profile.camera
+    push_config = replace(GENERATION_PUSH, push_speed=profile.push_speed)
     sampler = PushSamplerConfig(push_distance=push_config.distance)
     preprocess = PreprocessConfig(geometry=cell.geometry)
     out: list[PushTuple] = []
@@ -241,7 +250,8 @@ def _check_or_write_arguments(out: Path, config: GenerateConfig) -> None:
     path = out / "generate.json"
     arguments = asdict(config)
     if path.exists():
-        stored = json.loads(path.read_text())
+        # Runs from before domains existed stored no "domain": they are train-domain runs.
+        stored = {"domain": "train", **json.loads(path.read_text())}
         if stored != arguments:
             raise RuntimeError(f"{out} holds a run with other arguments: {stored}; "
                                "use a new --out directory or the same arguments to resume")

@@ -29,7 +29,7 @@ exactly the /clock value of its tick; with the default ``false`` the stamps are 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
@@ -46,7 +46,8 @@ from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
-from sim_bridge.cell.config import CameraConfig, CellConfig
+from sim_bridge.cell.config import CameraConfig
+from sim_bridge.cell.domains import DOMAINS, domain
 from sim_bridge.cell.robot_config import MAX_GRIPPER_WIDTH, RobotConfig
 from sim_bridge.cell.trajectory import InvalidTrajectory
 from sim_bridge.cell.world import SimWorld
@@ -92,7 +93,11 @@ class SimBridge(Node):
         num_objects = param("num_objects", 2, "objects in the initial scene",
                             bounds=(1, max_objects))
         seed = param("seed", 0, "seed of the initial scene", bounds=(0, 2**31 - 1))
-        cell = CellConfig(robot=RobotConfig(arm_id=arm_id))
+        profile = domain(param("domain", "train", "cell profile (sim_bridge.cell.domains): "
+                               "physics and camera of the simulated cell; train = the cell the "
+                               "shipped models were trained on, shifted = the held-out other "
+                               "cell", choices=tuple(DOMAINS)))
+        cell = replace(profile.cell, robot=RobotConfig(arm_id=arm_id))
         physics_rate = 1.0 / cell.time_step
         divides = f"a rate that divides the {physics_rate:g} Hz physics rate"
         tick_rate = param("tick_rate", 60.0, f"physics ticks per second; each tick steps the "
@@ -112,11 +117,12 @@ class SimBridge(Node):
                                  "CPU allows [-]", bounds=(0.0, 100.0))
         self._noise = param("point_noise", True, "add the 1 mm point noise of appendix C.1 to "
                             "/points2")
-        mount = param("hand_to_camera", _pose7(CameraConfig().hand_to_camera_matrix),
+        mount = param("hand_to_camera", _pose7(profile.camera.hand_to_camera_matrix),
                       "pose of depth_camera_link in the hand frame: x y z [m] qx qy qz qw; "
                       "the hand-eye calibration on the real cell", constraints=MOUNT_CONSTRAINTS)
 
-        self._world = SimWorld(cell, CameraConfig(hand_to_camera=_mount_matrix(self, mount)))
+        self._world = SimWorld(cell, replace(profile.camera,
+                                             hand_to_camera=_mount_matrix(self, mount)))
         self._rng = np.random.default_rng(seed)
         self._steps_per_tick = round(steps)
         self._ticks_per_frame = max(1, round(tick_rate / camera_rate))
@@ -145,7 +151,8 @@ class SimBridge(Node):
         pace = ("as fast as the CPU allows" if real_time_factor == 0.0
                 else f"every {1e3 * period:.1f} ms of wall time")
         self.get_logger().info(
-            f"sim_bridge up: {num_objects} {self._object_set} objects (seed {seed}), "
+            f"sim_bridge up: {profile.name} cell, {num_objects} {self._object_set} objects "
+            f"(seed {seed}), "
             f"{self._steps_per_tick} physics steps per tick of {1e3 / tick_rate:.1f} ms sim time, "
             f"{pace}; stamps from {'sim time' if self._sim_stamps else 'the system clock'}")
 
