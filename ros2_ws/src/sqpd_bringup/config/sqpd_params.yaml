@@ -20,6 +20,7 @@ dynamics_server:
 sim_bridge:
   ros__parameters:
     arm_id: panda            # joint/frame/topic prefix; the simulated URDF has panda_* joints
+    domain: train            # cell physics + camera profile: train (the training cell) | shifted (held-out other cell)
     object_set: known        # object library of the initial scene: known | unknown
     num_objects: 2           # objects in the initial scene, 1..18
     seed: 0                  # seed of the initial scene, 0..2147483647
