@@ -80,6 +80,10 @@ def register_train(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--seed", type=int, default=default.seed,
                    help=f"seed (default {default.seed})")
     d.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    d.add_argument("--init", type=Path, default=None, metavar="CKPT",
+                   help="fine-tune: start from this checkpoint's weights and normalisation "
+                        "(e.g. the shipped sqpd_core/assets/sqpdnet_dynamics.pt) instead of a "
+                        "fresh network")
     d.add_argument("--fresh", action="store_true", help="ignore an existing last.pt")
     d.set_defaults(func=_run_train_dynamics)
     _register_train_perception(which)
@@ -94,7 +98,8 @@ def _run_train_dynamics(args: argparse.Namespace) -> int:
                          weight_decay=args.weight_decay,
                          orientation_weight=args.orientation_weight,
                          orientation_loss=args.orientation_loss, noise_std=args.noise_std,
-                         seed=args.seed, num_threads=args.threads)
+                         seed=args.seed, num_threads=args.threads,
+                         init_checkpoint=str(args.init or ""))
     log = train(config, args.train, args.val, args.out, resume=not args.fresh)
     print(json.dumps({k: log[k] for k in ("best", "wall_time_s") if k in log}, indent=2))
     return 0

@@ -19,6 +19,7 @@ from sqpd_core.data.dataset import PushTuple, iter_split, save_tuple
 from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics import ObjectSet, PushBatch, create_backend
 from sqpd_core.dynamics.augmentation import augment
+from sqpd_core.dynamics.checkpoints import shipped_checkpoint
 from sqpd_core.dynamics.dataset import PushSampleDataset
 from sqpd_core.dynamics.evaluation import evaluate_model
 from sqpd_core.dynamics.features import (
@@ -515,3 +516,27 @@ def test_training_reduces_the_loss_and_resumes_exactly(splits, tmp_path: Path) -
     metrics = evaluate_model(model, list(iter_split(splits["val"])))
     static = evaluate_model(StaticModel(), list(iter_split(splits["val"])))
     assert metrics["overall"]["count"] == static["overall"]["count"]
+
+
+def test_fine_tuning_starts_from_the_init_checkpoint(splits, tmp_path: Path) -> None:
+    """--init: the first epoch starts from the shipped weights and keeps their normalisation
+    (its validation loss is the shipped model's, far below a fresh network's); a checkpoint of
+    another model is refused."""
+    shipped = shipped_checkpoint("sqpdnet")
+    base = {"model": "sqpdnet", "epochs": 1, "batch_size": 8, "seed": 3, "num_threads": 1,
+            "lr_schedule": "constant"}
+    tiny = TrainConfig(**base, lr=1e-9, init_checkpoint=str(shipped))
+    tuned = train(tiny, splits["train"], splits["val"], tmp_path / "tuned", progress=False)
+    fresh = train(TrainConfig(**base, lr=1e-9), splits["train"], splits["val"],
+                  tmp_path / "fresh", progress=False)
+    saved = torch.load(tmp_path / "tuned" / BEST_CHECKPOINT, weights_only=True)
+    reference = torch.load(shipped, weights_only=True)
+    assert saved["normalization"].keys() == reference["normalization"].keys()
+    for key, value in reference["normalization"].items():
+        assert torch.equal(torch.as_tensor(saved["normalization"][key]), torch.as_tensor(value))
+    for key, value in reference["state_dict"].items():
+        assert torch.allclose(saved["state_dict"][key], value, atol=1e-6), key
+    assert tuned["history"][0]["val_loss"] != fresh["history"][0]["val_loss"]
+    with pytest.raises(ValueError, match="holds a 'sqpdnet' model"):
+        train(TrainConfig(**{**base, "model": "mlp"}, init_checkpoint=str(shipped)),
+              splits["train"], splits["val"], tmp_path / "wrong", progress=False)

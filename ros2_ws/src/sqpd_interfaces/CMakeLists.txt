@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Superquadric.msg"
   "msg/SuperquadricArray.msg"
   "msg/Push.msg"
+  "msg/ExecutedPush.msg"
   "srv/PredictPush.srv"
   "srv/ResetScene.srv"
   "action/RunTask.action"

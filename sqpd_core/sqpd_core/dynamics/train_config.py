@@ -42,6 +42,9 @@ class TrainConfig:
         num_threads: torch intra-op threads while training (restored afterwards); None keeps
             the current setting. 1 is as fast for the small batches and robust on a loaded CPU.
         eval_batch_size: scenes per validation forward pass (speed only).
+        init_checkpoint: fine-tuning: start from this checkpoint's weights and normalisation
+            (a ``best.pt`` / ``last.pt`` or a shipped one, of the same model and network
+            config) instead of a seeded fresh network; '' = train from scratch.
     """
 
     model: str = "sqpdnet"
@@ -58,6 +61,7 @@ class TrainConfig:
     device: str = "cpu"
     num_threads: int | None = None
     eval_batch_size: int = 256
+    init_checkpoint: str = ""
 
     def __post_init__(self) -> None:
         if self.model not in LEARNED_BACKENDS:

@@ -36,6 +36,7 @@ from sqpd_core.dynamics.dataset import PushSampleDataset
 from sqpd_core.dynamics.loss import push_loss
 from sqpd_core.dynamics.plots import plot_loss_curves
 from sqpd_core.dynamics.sqpdnet import (
+    CHECKPOINT_FORMAT,
     MODEL_CLASSES,
     Normalization,
     PushDynamicsNet,
@@ -65,7 +66,7 @@ CURVE_FILE = "loss_curve.png"
 # Fields that may change between a run and its resumption (they do not change the result).
 _RESUMABLE_CHANGES = {"epochs", "device", "num_threads", "eval_batch_size"}
 # What runs saved before a config field existed ran with.
-_BEFORE_FIELD_EXISTED = {"lr_schedule": "constant", "weight_decay": 0.0}
+_BEFORE_FIELD_EXISTED = {"lr_schedule": "constant", "weight_decay": 0.0, "init_checkpoint": ""}
 
 
 @dataclass
@@ -187,11 +188,15 @@ def _initial_state(
     config: TrainConfig, train_set: PushSampleDataset, last_path: Path | None,
     device: torch.device,
 ) -> _RunState:
-    """A seeded fresh network (normalised on ``train_set``), or the run saved in ``last_path``
-    if that file exists (its config must match ``config``); on ``device``."""
+    """A seeded fresh network (normalised on ``train_set``), the weights and normalisation of
+    ``config.init_checkpoint`` (fine-tuning), or the run saved in ``last_path`` if that file
+    exists (its config must match ``config``); on ``device``."""
     with torch.random.fork_rng():  # seeded init without touching the caller's global RNG
         torch.manual_seed(config.seed)
         net = build_net(config.model).to(device)
+    init = _load_init(config) if config.init_checkpoint else None
+    if init is not None:
+        net.load_state_dict(init["state_dict"])
     optimizer = torch.optim.AdamW(net.parameters(), lr=config.lr,  # fused: one kernel/step
                                   weight_decay=config.weight_decay, fused=True)
     generator = torch.Generator().manual_seed(config.seed)
@@ -205,10 +210,30 @@ def _initial_state(
         generator.set_state(saved["training"]["rng"])
         history = list(saved["training"]["history"])
         logger.info("resuming %s after epoch %d", last_path, len(history))
+    elif init is not None:  # the pretrained net's inputs stay scaled as it learned them
+        normalization = Normalization.from_dict(init["normalization"])
     else:
         egos, target, _ = train_set.all_samples()
         normalization = Normalization.fit(egos, target[:, :2])
     return _RunState(net, normalization.to(device), optimizer, generator, history)
+
+
+def _load_init(config: TrainConfig) -> dict[str, Any]:
+    """The checkpoint ``config.init_checkpoint`` starts from; ValueError if it is not a
+    checkpoint of ``config.model`` with the default network config."""
+    path = Path(config.init_checkpoint)
+    if not path.is_file():
+        raise ValueError(f"init_checkpoint {path}: no such file")
+    data = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"init_checkpoint {path}: not an sqpd dynamics checkpoint")
+    if data.get("model") != config.model:
+        raise ValueError(f"init_checkpoint {path}: holds a {data.get('model')!r} model, not "
+                         f"{config.model!r}")
+    if data.get("net_config") != build_net(config.model).config.to_dict():
+        raise ValueError(f"init_checkpoint {path}: its network config {data.get('net_config')} "
+                         "is not the one this run builds")
+    return data
 
 
 def _train_epoch(

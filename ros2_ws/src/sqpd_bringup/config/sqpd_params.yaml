@@ -112,6 +112,7 @@ push_executor:
     home_joints: [0.0, -0.67, 0.0, -0.86, 0.0, 0.6, 0.7854]
     return_home: true        # a push ends with a move back to home_joints
     max_push_distance: 0.1   # longest push accepted [m], 0.001..0.5 (the models know 0.1 only)
+    push_speed: 0.05         # tool speed along the push line [m/s], 0.005..0.5 (the training data's: 0.05)
     gripper_speed: 0.05      # finger speed of every gripper goal [m/s], 0.001..0.2
     min_hold_width: 0.005    # a grasp holds something when the fingers stop at least this far apart [m], 0..0.05
     feedback_period: 0.1     # shortest interval between two feedback messages of a goal [s, node clock], 0..10

@@ -31,6 +31,10 @@ blind: the node sends a stop that holds where the trajectory has the arm at that
 last measured position may lie behind it), aborts the goal with the reason and sends no more
 motion until joint states are fresh again.
 
+Every push whose motion started is published on ``/sqpd/executed_pushes``
+(sqpd_interfaces/msg/ExecutedPush: start and end stamps, the push, its speed, the outcome) when
+it ends: what ``sqpd record`` cuts a recording into push tuples by.
+
 Time is the node clock (``use_sim_time`` makes it the simulation's /clock). Everything runs on
 one single-threaded executor: the execute callbacks are coroutines that await futures set by
 the joint-state callback, the timer and the gripper client, so joint states keep flowing while
@@ -51,6 +55,7 @@ from rclpy.action.server import ServerGoalHandle
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, CellGeometry
@@ -66,6 +71,7 @@ from sqpd_core.planning.trajectory import (
     PlanFailure,
 )
 from sqpd_interfaces.action import ExecuteGrasp, ExecutePush, MoveGripper
+from sqpd_interfaces.msg import ExecutedPush
 from sqpd_ros.refusal_log import RefusalLog
 from sqpd_ros.runner import ParameterError, declare, run_node
 
@@ -143,11 +149,15 @@ class PushExecutor(Node):
         self._feedback_period = param("feedback_period", 0.1, "shortest interval between two "
                                       "feedback messages of a goal [s, node clock]",
                                       bounds=(0.0, 10.0))
+        push_speed = param("push_speed", MotionConfig.push_speed, "tool speed along the push "
+                           "line [m/s] (quasi-static; the training data's speed)",
+                           bounds=(0.005, 0.5))
         period = param("refusal_log_period", 5.0, "a refusal reason is logged at most once per "
                        "this period, per kind of reason [s]", bounds=(0.0, 3600.0))
         self._arm = arm_model(arm_id)
         self._home = _home_joints(self, home)
-        self._planner = MotionPlanner(MotionConfig(arm_id=arm_id))
+        self._planner = MotionPlanner(MotionConfig(arm_id=arm_id, push_speed=push_speed))
+        self._push_speed = push_speed
         self._envelope = SafetyEnvelope(SafetyConfig(arm_id=arm_id,
                                                      cell=CellGeometry(table_z=table_z),
                                                      max_push_distance=max_push))
@@ -159,6 +169,7 @@ class PushExecutor(Node):
         self._busy = False
         self._publisher = self.create_publisher(
             JointTrajectory, f"/{arm_id}_arm_controller/joint_trajectory", 10)
+        self._executed = self.create_publisher(ExecutedPush, "/sqpd/executed_pushes", 10)
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, 10)
         self._gripper = ActionClient(self, MoveGripper, gripper)
         self._gripper_name = gripper
@@ -332,6 +343,7 @@ class PushExecutor(Node):
                 ok, message, _ = await self._move_gripper(0.0, 0.0, 0.0)
                 if not ok:
                     raise _GoalError("gripper", f"the gripper did not close: {message}")
+            started = self.get_clock().now().to_msg()
             state, message = await self._follow(plan, handle, partial(
                 self._push_feedback, handle))
         except _GoalError as refusal:
@@ -339,6 +351,10 @@ class PushExecutor(Node):
         finally:
             if claimed:
                 self._busy = False
+        self._executed.publish(ExecutedPush(
+            header=Header(stamp=self.get_clock().now().to_msg(), frame_id=self._arm.base_frame),
+            start=started, push=push, push_speed=self._push_speed,
+            success=state == "succeeded", message=message))
         return self._end(handle, state, message, result)
 
     def _push_feedback(self, handle: ServerGoalHandle, progress: float, phase: str) -> None:
