@@ -12,8 +12,9 @@ labelled by hand. Here they are labelled automatically, one push at a time, from
 Method (:func:`label_push`):
 
 1. **Segments and fits.** The after fits are paired with the after segments by the Hungarian
-   assignment of the xy distances between fit centres and segment centroids (the recognisers
-   skip segments that are too small, so the fit index alone does not name its segment).
+   assignment that maximises the segment points each fit explains (within ``coarse_distance``
+   of its surface, or inside it): the recognisers skip segments that are too small, so the fit
+   index alone does not name its segment.
 2. **Association.** Before object ``i`` and after fit ``j`` cost ``d_xy(i, j) + shape_weight *
    |sort(a_i) - sort(a_j)|_1`` [m], plus ``class_penalty`` when the classes differ; a pair whose
    centres are further than ``max_association_distance`` apart or whose sorted half-extents
@@ -187,18 +188,21 @@ def _round_about_z(fit: FittedSuperquadric) -> bool:
 
 
 def _pair_fits_with_segments(points: FloatArray, labels: NDArray[np.int64],
-                             fits: Sequence[FittedSuperquadric]) -> list[int]:
-    """Per fit the segment label it was fitted to (0 = none): Hungarian on the xy distances of
-    fit centres (K fits) to segment centroids (S segments)."""
+                             fits: Sequence[FittedSuperquadric], distance: float) -> list[int]:
+    """Per fit the segment label it was fitted to (0 = none): the Hungarian assignment that
+    maximises the number of segment points within ``distance`` [m] of (or inside) the fit's
+    surface, over the K fits and S segments; a fit explaining no point of its segment gets 0."""
     segments = np.unique(labels[labels > 0])
     paired = [0] * len(fits)
     if not len(fits) or not len(segments):
         return paired
-    centroids = np.stack([points[labels == s, :2].mean(axis=0) for s in segments])
-    centres = np.stack([f.pose[:2, 3] for f in fits])
-    distance = np.linalg.norm(centres[:, None] - centroids[None], axis=-1)  # (K, S) [m]
-    for row, col in zip(*linear_sum_assignment(distance), strict=True):
-        paired[int(row)] = int(segments[col])
+    explained = np.zeros((len(fits), len(segments)))  # (K, S) point counts
+    for j, f in enumerate(fits):
+        near = signed_radial_distance(points, f.sizes, f.e1, f.e2, f.pose) <= distance
+        explained[j] = [np.count_nonzero(near[labels == s]) for s in segments]
+    for row, col in zip(*linear_sum_assignment(explained, maximize=True), strict=True):
+        if explained[row, col] > 0:
+            paired[int(row)] = int(segments[col])
     return paired
 
 
@@ -339,7 +343,8 @@ def label_push(before: Sequence[FittedSuperquadric], after_points: np.ndarray,
                          f"{points.shape}/{labels.shape}")
     if not math.isfinite(table_z):
         raise ValueError(f"table_z must be finite [m], got {table_z}")
-    fit_segments = _pair_fits_with_segments(points, labels, after_fits)
+    fit_segments = _pair_fits_with_segments(points, labels, after_fits,
+                                            config.coarse_distance)
     usable = [j for j, s in enumerate(fit_segments) if s > 0]
     association = _associate(before, [after_fits[j] for j in usable], config)
     out = []
