@@ -26,7 +26,7 @@ ROSDEP_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml", "tqdm": "python
                "scipy": "python3-scipy", "matplotlib": "python3-matplotlib"}
 #: Modules that come from pip only (requirements/python.txt); rosdep has no key for them.
 PIP_ONLY = {"sqpd_core", "sim_bridge", "torch", "pybullet", "open3d", "pinocchio", "rerun",
-            "selenium"}
+            "selenium", "rosbags"}
 #: Dependency tags that are installed at run time.
 RUN_TAGS = ("depend", "exec_depend")
 

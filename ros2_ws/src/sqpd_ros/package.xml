@@ -23,11 +23,13 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
 
   <!-- Not resolvable by rosdep (pip only): the project's own Python packages sqpd_core and
        sim_bridge (pip install -e of the repository's sqpd_core/ and sim_bridge/), and what they
        pull in: torch, pybullet, open3d, pin (pinocchio), scipy, tqdm, matplotlib; and
-       rerun-sdk (live_view) and selenium (sqpd_ros.browser, with Debian's chromium). Install them,
+       rerun-sdk (live_view), selenium (sqpd_ros.browser, with Debian's chromium) and rosbags
+       (sqpd record's rosbag2 MCAP writer). Install them,
        pinned, from requirements/python.txt (`make setup` does). -->
 
   <export>

@@ -33,6 +33,7 @@ setup(
         "sqpd.commands": [
             "bench = sqpd_ros.commands:register_bench",
             "demo = sqpd_ros.commands:register_demo",
+            "record = sqpd_ros.commands:register_record",
             "task = sqpd_ros.task_command:register_task",
         ],
     },

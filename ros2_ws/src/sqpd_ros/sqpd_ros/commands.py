@@ -167,3 +167,40 @@ def _run_demo(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise SystemExit(f"sqpd demo: {err}") from None
     return run_demo(config)
+
+
+def register_record(subparsers: argparse._SubParsersAction) -> None:
+    """``sqpd record --pushes N --out BAG``: random pushes through the graph, as rosbag2 MCAP.
+
+    Options left out take :class:`sqpd_ros.record.RecordConfig`'s defaults (not imported here:
+    ``sqpd --help`` stays fast)."""
+    p = subparsers.add_parser(
+        "record", help="record random pushes in the simulated cell as a rosbag2 (MCAP) bag",
+        description="Start the node graph on the simulated cell (sim time, the random planner), "
+                    "drop seeded scenes and run random pushes until --pushes were executed, "
+                    "recording /points2, /depth/camera_info, /joint_states, /sqpd/objects, "
+                    "/sqpd/executed_pushes and (evaluation only) the simulator's ground truth "
+                    "to a rosbag2 bag in MCAP storage (ros2 bag info / Foxglove open it). "
+                    "`sqpd dataset from-bag` labels it.")
+    p.add_argument("--pushes", type=_count, required=True, help="executed pushes to record")
+    p.add_argument("--out", type=Path, required=True, help="bag directory to create")
+    p.add_argument("--domain", help="the cell's profile: train (default) or shifted (the "
+                                    "held-out cell: other physics, push speed, depth noise)")
+    p.add_argument("--seed", type=int, help="seed of the first scene (default 0)")
+    p.add_argument("--num-objects", type=int, help="objects per scene (default 3)")
+    p.add_argument("--pushes-per-scene", type=int, help="pushes before a new scene (default 5)")
+    p.add_argument("--camera-rate", type=float, help="/points2 rate [Hz, sim time] (default 1; "
+                                                     "the bag grows ~1.5 MB per cloud)")
+    p.set_defaults(func=_run_record)
+
+
+def _run_record(args: argparse.Namespace) -> int:
+    import json
+
+    from sqpd_ros.record import RecordConfig, record
+
+    given = {k: getattr(args, k) for k in ("domain", "seed", "num_objects", "pushes_per_scene",
+                                           "camera_rate") if getattr(args, k) is not None}
+    summary = record(RecordConfig(pushes=args.pushes, out=args.out, **given))
+    print(json.dumps({k: summary[k] for k in ("out", "domain", "scenes", "messages")}))
+    return 0

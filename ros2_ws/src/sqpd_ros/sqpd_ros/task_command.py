@@ -45,6 +45,9 @@ def register_task(subparsers: argparse._SubParsersAction) -> None:
                         "fewer renders leave more CPU to the rest)")
     p.add_argument("--dynamics-threads", type=int, default=1,
                    help="torch threads of dynamics_server (default 1)")
+    p.add_argument("--domain", default="train",
+                   help="the simulated cell's profile: train (the data-generation cell, "
+                        "default) or shifted (other physics, push speed and depth noise)")
     p.add_argument("--run-dir", type=Path, default=None,
                    help="node logs (default logs/task/<task>_<planner>_seed<S>)")
     p.add_argument("--json", type=Path, help="write the figures here")
@@ -61,7 +64,8 @@ def _run_task(args: argparse.Namespace) -> int:
                          max_steps=args.max_steps, num_samples=args.num_samples,
                          object_sets=tuple(args.object_sets.split(",")),
                          real_time_factor=args.real_time_factor, camera_rate=args.camera_rate,
-                         dynamics_threads=args.dynamics_threads, run_dir=run_dir)
+                         dynamics_threads=args.dynamics_threads, run_dir=run_dir,
+                         domain=args.domain)
     report = run_trials(config)
     print(f"{report['task']} / {report['planner']}: {report['successes']}/{report['trials']} "
           f"succeeded ({100 * report['success_rate']:.0f} %), mean steps "

@@ -49,6 +49,7 @@ from rclpy.parameter import Parameter
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
+from sim_bridge.cell.domains import domain as cell_domain
 from sqpd_core.cell import CellGeometry
 from sqpd_core.data.objects import OBJECT_SETS
 from sqpd_core.geometry import pose_from_pos_quat
@@ -97,6 +98,7 @@ class TrialConfig:
     camera_rate: float = 2.0  # sim_bridge's /points2 rate [Hz, sim time] (its default: 5)
     dynamics_threads: int = 1  # torch threads of dynamics_server
     run_dir: Path = Path("logs/task")
+    domain: str = "train"  # the simulated cell's profile (sim_bridge.cell.domains)
     graph_timeout: float = 120.0  # [s, wall] for the graph to come up
     trial_timeout: float = 3600.0  # [s, wall] for one RunTask result
 
@@ -112,6 +114,7 @@ class TrialConfig:
                              f"{self.num_objects}")
         if not self.object_sets or not set(self.object_sets) <= set(OBJECT_SETS):
             raise ValueError(f"object_sets must be some of {OBJECT_SETS}, got {self.object_sets}")
+        cell_domain(self.domain)  # ValueError naming the known ones
 
     @property
     def objects(self) -> int:
@@ -160,9 +163,10 @@ def _start_graph(config: TrialConfig, graph: _Graph) -> None:
     logs = config.run_dir
     graph.start("sim_bridge", {"real_time_factor": config.real_time_factor,
                                "camera_rate": config.camera_rate,
-                               "num_objects": config.objects}, logs)
-    for name in ("cloud_preprocessor", "segmentation", "recognition", "push_executor"):
+                               "num_objects": config.objects, "domain": config.domain}, logs)
+    for name in ("cloud_preprocessor", "segmentation", "recognition"):
         graph.start(name, {}, logs)
+    graph.start("push_executor", {"push_speed": cell_domain(config.domain).push_speed}, logs)
     if config.planner != "random":
         graph.start("dynamics_server", {"backend": config.planner,
                                         "num_threads": config.dynamics_threads}, logs)
