@@ -15,7 +15,9 @@
     objects still stand stably), which changes how a pushed object turns;
   - a faster push, 0.05 -> 0.1 m/s (less quasi-static: the objects carry momentum);
   - depth noise on (the time-of-flight model of :class:`CameraConfig`) on top of the point
-    noise.
+    noise, with sigma = 0.3 mm + 1 mm per m of depth (0.8 mm at the capture pose's 0.5 m):
+    with the model's default 1.5 mm base the geometric segmentation split 3-object scenes
+    into 4-10 segments (8 seeded scenes), with 0.3 mm it found 3 in all 8.
 
   Its figures (the shipped SQPD-Net's errors on each domain) are in the report that chose it.
 
@@ -72,7 +74,7 @@ DOMAINS: MappingProxyType[str, Domain] = MappingProxyType({
             object_mass_scale=1.8,
             object_com_offset=(0.25, -0.2, -0.2),
         ),
-        CameraConfig(depth_noise=True),
+        CameraConfig(depth_noise=True, depth_noise_base=0.0003),
         0.1,
     ),
 })
