@@ -219,6 +219,7 @@ def register_eval(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--plot", type=Path, help="PNG of representative predictions")
     d.set_defaults(func=_run_eval_dynamics)
     _register_eval_equivariance(which)
+    _register_eval_finetune(which)
     # Targets that need another package (``sqpd eval perception`` renders sim scenes, so it
     # lives in sim_bridge) register themselves under this entry-point group.
     for entry in sorted(entry_points(group=EVAL_TARGETS_GROUP), key=lambda e: e.name):
@@ -379,4 +380,115 @@ def _run_eval_equivariance(args: argparse.Namespace) -> int:
     if args.plot:
         plot_equivariance_study(study, args.plot, title=f"equivariance study, {args.data.name}: "
                                 f"{args.repeats} tuples x {args.copies} copies")
+    return 0
+
+
+def _register_eval_finetune(which: argparse._SubParsersAction) -> None:
+    """``sqpd eval finetune``: the adaptation study (sqpd_core.dynamics.finetune)."""
+    from sqpd_core.dynamics.finetune import FinetuneConfig
+
+    default = FinetuneConfig()
+    e = which.add_parser(
+        "finetune", help="fine-tuning on recorded pushes vs scratch vs the unadapted model",
+        description="Split the recorded tuples (sqpd dataset from-bag) in recording order into "
+                    "a training pool and a validation split, fine-tune the shipped SQPD-Net and "
+                    "train a fresh one on the first N pool tuples for each --pushes N, and "
+                    "score them, the unadapted model and the baselines on the held-out tuples "
+                    "of the same cell (sqpd generate --domain shifted). Runs resume.")
+    e.add_argument("--recorded", type=Path, required=True, help="tuples labelled from a bag")
+    e.add_argument("--test", type=Path, required=True, help="held-out tuples with ground truth")
+    e.add_argument("--out", type=Path, required=True, help="run directory (splits, checkpoints)")
+    e.add_argument("--pushes", default=",".join(map(str, default.pushes)),
+                   help=f"training sizes (default {','.join(map(str, default.pushes))})")
+    e.add_argument("--finetune-epochs", type=int, default=default.finetune_epochs)
+    e.add_argument("--finetune-lr", type=float, default=default.finetune_lr)
+    e.add_argument("--scratch-epochs", type=int, default=default.scratch_epochs)
+    e.add_argument("--seed", type=int, default=default.seed)
+    e.add_argument("--bag", type=Path, help="the recording: adds the labels' error against its "
+                                            "ground truth (a simulated recording)")
+    e.add_argument("--json", type=Path, required=True, help="write the figures here")
+    e.add_argument("--plot", type=Path, help="PNG of the learning curve")
+    e.set_defaults(func=_run_eval_finetune)
+
+
+def _run_eval_finetune(args: argparse.Namespace) -> int:
+    from sqpd_core.dynamics.finetune import FinetuneConfig, run_study
+    from sqpd_core.dynamics.plots import plot_finetune_curve
+    from sqpd_core.provenance import run_record, write_json_atomic
+
+    config = FinetuneConfig(pushes=tuple(int(n) for n in args.pushes.split(",")),
+                            finetune_epochs=args.finetune_epochs, finetune_lr=args.finetune_lr,
+                            scratch_epochs=args.scratch_epochs, seed=args.seed)
+    result = run_study(args.recorded, args.test, args.out, config)
+    if args.bag:
+        from sqpd_core.data.bag_dataset import label_error_report
+
+        result["label_error"] = label_error_report(args.bag, args.recorded)
+    result["provenance"] = run_record(data={"recorded": args.recorded, "test": args.test},
+                                      seed=args.seed)
+    write_json_atomic(args.json, result)
+    if args.plot:
+        plot_finetune_curve(result, args.plot)
+    print(json.dumps({k: result[k] for k in ("pushes", "base", "finetuned", "scratch")},
+                     indent=1))
+    return 0
+
+
+def register_dataset(subparsers: argparse._SubParsersAction) -> None:
+    """``sqpd dataset from-bag`` / ``label-error``: push tuples from a recording of the cell."""
+    p = subparsers.add_parser("dataset", help="push tuples from a rosbag2 recording",
+                              description="Turn a recording of the cell into push tuples.")
+    which = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+    f = which.add_parser(
+        "from-bag", help="cut a bag into push tuples, labelled by registration",
+        description="Cut a rosbag2 recording (sqpd record, or ros2 bag record of /points2, "
+                    "/joint_states, /sqpd/objects and /sqpd/executed_pushes on the real cell) "
+                    "into one push tuple per successful push: the recognised objects before, "
+                    "the push, and each object's pose after it estimated by ICP of the after "
+                    "cloud to the object's superquadric. Never reads the /sim ground truth. "
+                    "Writes the tuples and from_bag.json (counts, skip reasons, fits).")
+    f.add_argument("bag", type=Path, help="bag directory")
+    f.add_argument("--out", type=Path, required=True, help="split directory to write")
+    f.add_argument("--arm-id", default="panda", choices=("panda", "fr3"))
+    f.add_argument("--hand-to-camera", type=float, nargs=7, metavar=("X", "Y", "Z", "QX", "QY",
+                                                                    "QZ", "QW"),
+                   help="wrist camera mount (the hand-eye calibration); default: the sim's")
+    f.add_argument("--settle-time", type=float, default=0.0,
+                   help="the after cloud is taken at least this long after a push [s]")
+    f.add_argument("--seed", type=int, default=0)
+    f.set_defaults(func=_run_from_bag)
+    e = which.add_parser(
+        "label-error", help="labels of a simulated recording against its ground truth",
+        description="Position [cm] and symmetry-aware orientation [deg] errors of the labels "
+                    "from-bag wrote, against the simulator's ground truth in the bag, beside "
+                    "those of no-motion labels.")
+    e.add_argument("bag", type=Path, help="bag directory")
+    e.add_argument("--data", type=Path, required=True, help="what from-bag wrote")
+    e.add_argument("--json", type=Path, help="write the figures here")
+    e.set_defaults(func=_run_label_error)
+
+
+def _run_from_bag(args: argparse.Namespace) -> int:
+    from sqpd_core.data.bag_dataset import BagConfig, bag_to_tuples
+    from sqpd_core.geometry import pose_from_pos_quat
+
+    options: dict = {"arm_id": args.arm_id, "settle_time": args.settle_time, "seed": args.seed}
+    if args.hand_to_camera:
+        pose = pose_from_pos_quat(args.hand_to_camera[:3], args.hand_to_camera[3:])
+        options["hand_to_camera"] = tuple(map(tuple, pose.tolist()))
+    if not args.bag.is_dir():
+        raise SystemExit(f"dataset from-bag: {args.bag} is not a bag directory")
+    report = bag_to_tuples(args.bag, args.out, BagConfig(**options))
+    print(json.dumps({k: report[k] for k in ("bag", "out", "pushes", "tuples", "skipped")}))
+    return 0
+
+
+def _run_label_error(args: argparse.Namespace) -> int:
+    from sqpd_core.data.bag_dataset import label_error_report
+    from sqpd_core.provenance import write_json_atomic
+
+    report = label_error_report(args.bag, args.data)
+    print(json.dumps(report, indent=1))
+    if args.json:
+        write_json_atomic(args.json, report)
     return 0

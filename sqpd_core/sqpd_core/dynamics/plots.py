@@ -25,7 +25,8 @@ from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet, PushBatch
 from sqpd_core.provenance import save_figure
 
-__all__ = ["footprint", "plot_equivariance_study", "plot_loss_curves", "plot_predictions"]
+__all__ = ["footprint", "plot_equivariance_study", "plot_finetune_curve", "plot_loss_curves",
+           "plot_predictions"]
 
 #: Drawing styles of the prediction strip: before (filled grey), ground truth after (black),
 #: the push (red arrow) and one (colour, dash) per model, none of them grey, black or red.
@@ -253,4 +254,36 @@ def plot_equivariance_study(study: dict[str, Any], path: Path, title: str = "") 
         ax.legend()
     if title:
         figure.suptitle(title)
+    return _save(figure, path)
+
+
+def plot_finetune_curve(study: Mapping[str, Any], path: Path, title: str = "") -> Path:
+    """The adaptation study's learning curve as a PNG: position [cm] and symmetry-aware
+    orientation [deg] error on the held-out tuples against the number of recorded pushes, for
+    the fine-tuned and the from-scratch model, with the unadapted model and the baselines as
+    horizontal lines.
+
+    Args:
+        study: the result of :func:`~sqpd_core.dynamics.finetune.run_study`.
+        path: the PNG to write.
+        title: figure title (default: one naming the test set size).
+    """
+    figure = _new_figure(9.0, 3.8, dpi=100)
+    pushes = study["pushes"]
+    lines = [k for k in study if isinstance(study[k], Mapping) and "pos_err_cm" in study[k]
+             and not isinstance(study[k]["pos_err_cm"], list)]
+    for column, (key, label) in enumerate((("pos_err_cm", "position error [cm]"),
+                                           ("rot_sym_err_deg", "orientation error [deg]"))):
+        ax = figure.add_subplot(1, 2, column + 1)
+        for kind, style in (("finetuned", "o-"), ("scratch", "s--")):
+            ax.plot(pushes, study[kind][key], style, label=kind)
+        for (name, colour) in zip(lines, ("0.3", "tab:red", "tab:purple", "tab:brown"),
+                                  strict=False):
+            ax.axhline(study[name][key], color=colour, linestyle=":", label=name)
+        ax.set(xscale="log", xlabel="recorded pushes", ylabel=label, xticks=pushes,
+               xticklabels=[str(n) for n in pushes])
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    figure.suptitle(title or f"fine-tuning on recorded pushes: {study['num_test_tuples']} "
+                             "held-out tuples of the other cell")
     return _save(figure, path)
