@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -20,6 +21,10 @@ from sqpd_core.data.objects import BOX_EXPONENTS, CYLINDER_EXPONENTS, ShapeClass
 from sqpd_core.geometry import make_pose, rot_z, so3_exp
 from sqpd_core.perception.fitting import FittedSuperquadric
 from sqpd_core.superquadrics.sampling import sample_surface_normals
+
+if TYPE_CHECKING:
+    from sim_bridge.cell.world import SimWorld
+    from sqpd_core.perception.paths import PerceptionPath
 
 TABLE_Z = 0.243  # [m]
 CAMERA = np.array([0.06, 0.0, 0.962])  # wrist camera at the capture pose, base frame [m]
@@ -63,9 +68,10 @@ def test_a_one_sided_view_is_labelled_back_to_its_pose(shape: ShapeClass,
     before = fit(upright(0.40, 0.02, 0.3, sizes), sizes, shape)
     truth = upright(0.46, -0.01, 0.3 + math.radians(25), sizes)  # 6.7 cm, turned 25 deg
     points = view(before, truth, rng)
-    # Recognition after the push: 4 mm off, axes in the other order (yaw + 90 deg).
+    # Recognition after the push: 1 cm and 8 deg off, axes in the other order (yaw + 90 deg);
+    # the label must do better than this initial guess.
     permuted = sizes[[1, 0, 2]]
-    after = fit(upright(0.464, -0.012, 0.3 + math.radians(25 + 90 + 3), permuted), permuted,
+    after = fit(upright(0.468, -0.016, 0.3 + math.radians(25 + 90 + 8), permuted), permuted,
                 shape)
     label = label_push([before], points, np.ones(len(points), np.uint32), [after], TABLE_Z,
                        LabelConfig(), rng)
@@ -196,3 +202,108 @@ def test_errors_and_their_summary() -> None:
     moved = carried_reference(truth[:1], upright(0.45, 0.0, 0.5, BOX_SIZES)[None],
                               upright(0.41, 0.0, 0.0, BOX_SIZES)[None])
     assert np.allclose(moved[0][:2, 3], [0.45 + 0.01 * math.cos(0.5), 0.01 * math.sin(0.5)])
+
+
+SIM_SEEDS = range(6)  # 2 or 3 known objects each
+
+
+def _perceive(world: SimWorld, path: PerceptionPath, viewpoint: np.ndarray,
+              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray,
+                                                 list[FittedSuperquadric]]:
+    """Capture at the capture pose, preprocess, segment and recognise: (2048, 3) float32
+    base-frame points [m], (2048,) labels, the fits."""
+    from sqpd_core.perception.pipeline import PipelineConfig, preprocess_scene
+
+    geometry = world.config.geometry
+    frame = world.render_camera(world.wrist_camera_pose(), rng)
+    points = preprocess_scene(frame.points, frame.camera_pose, PipelineConfig(geometry=geometry),
+                              rng).points
+    labels = path.segment(points, viewpoint)
+    return points, labels, path.recognize(points, labels, geometry.table_z, rng)
+
+
+def _simulated_pushes() -> list[dict[str, np.ndarray]]:
+    """Per seeded scene with a successful push: label errors of the labels and of the
+    no-motion labels (the before poses), and which objects moved more than 1 cm."""
+    from sim_bridge.cell.config import CameraConfig, CellConfig
+    from sim_bridge.cell.world import SimWorld
+    from sim_bridge.datagen.generate import GENERATION_PUSH
+    from sim_bridge.push import execute_push
+    from sqpd_core.perception.evaluation import TrueObject, match_fits
+    from sqpd_core.perception.paths import capture_viewpoint, perception_path
+    from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates, sample_push
+
+    cell, camera = CellConfig(), CameraConfig()
+    table_z = cell.geometry.table_z
+    sampler = PushSamplerConfig(push_distance=GENERATION_PUSH.distance)
+    path, viewpoint = perception_path("geometric", table_z=table_z), capture_viewpoint()
+    out = []
+    for seed in SIM_SEEDS:
+        rng = np.random.default_rng(seed)
+        with SimWorld(cell, camera) as world:
+            assert world.random_drop("known", 2 + seed % 2, rng)
+            _, _, before_fits = _perceive(world, path, viewpoint, rng)
+            before = world.object_poses()
+            specs = world.object_specs
+            candidates = push_candidates(before, np.stack([s.half_extents for s in specs]),
+                                         np.array([int(s.shape) for s in specs], np.uint8),
+                                         table_z, sampler)
+            pushed = False
+            for _ in range(10):
+                index = sample_push(candidates, rng)
+                if index < 0:
+                    break
+                state = world.save_state()
+                pushed = execute_push(world, candidates.start[index], candidates.yaw[index],
+                                      sampler.push_distance, GENERATION_PUSH,
+                                      cell.capture_joints).success
+                if not pushed:
+                    world.restore_state(state)
+                world.remove_state(state)
+                if pushed:
+                    break
+            if not pushed:
+                continue
+            after = world.object_poses()
+            points, labels, after_fits = _perceive(world, path, viewpoint, rng)
+        truth = [TrueObject(s.shape, before[i], s.half_extents, *s.exponents)
+                 for i, s in enumerate(specs)]
+        pairs = match_fits(before_fits, truth, 0.05)  # the recognised objects and their truth
+        objects = [before_fits[f] for f, _ in pairs]
+        true_index = [t for _, t in pairs]
+        result = label_push(objects, points, labels, after_fits, table_z, LabelConfig(), rng)
+        reference = carried_reference(before[true_index], after[true_index],
+                                      np.stack([o.pose for o in objects]))
+        shapes = (np.stack([o.sizes for o in objects]), np.array([o.e1 for o in objects]),
+                  np.array([o.e2 for o in objects]))
+        moved = np.linalg.norm(after[true_index, :2, 3] - before[true_index, :2, 3], axis=1)
+        out.append({"labels": label_errors(result.poses_after, reference, *shapes),
+                    "still": label_errors([o.pose for o in objects], reference, *shapes),
+                    "moved": moved > 0.01, "objects": np.array(len(specs))})
+    return out
+
+
+@pytest.mark.sim
+def test_simulated_pushes_are_labelled_close_to_the_truth() -> None:
+    pushes = _simulated_pushes()
+    assert len(pushes) >= 5
+    summary = summarise_label_errors([p["labels"] for p in pushes])
+    moved = np.concatenate([p["moved"] for p in pushes])
+
+    def moved_only(key: str) -> dict[str, object]:
+        return summarise_label_errors([{
+            name: np.concatenate([p[key][name] for p in pushes])[moved]
+            for name in ("labelled", "position_cm", "orientation_deg")}])
+
+    labels_moved, still_moved = moved_only("labels"), moved_only("still")
+    print(f"\nlabels, {len(pushes)} pushes: {summary}\nmoved objects, labels: {labels_moved}"
+          f"\nmoved objects, no-motion labels: {still_moved}")
+    objects = int(sum(int(p["objects"]) for p in pushes))
+    assert summary["count_labelled"] >= 0.75 * objects
+    assert summary["position_cm"]["median"] < 0.5
+    assert summary["orientation_deg"]["median"] < 2.0
+    assert summary["position_cm"]["p90"] < 1.5
+    assert labels_moved["count_labelled"] >= 3
+    # The pushed objects: the labels follow them, the before poses do not.
+    assert still_moved["position_cm"]["median"] > 3.0
+    assert labels_moved["position_cm"]["median"] < 0.2 * still_moved["position_cm"]["median"]
