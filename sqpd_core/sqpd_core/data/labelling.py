@@ -24,12 +24,15 @@ Method (:func:`label_push`):
    swapping fits with another object, costs less than ``ambiguity_margin`` more.
 3. **Registration.** The before object's superquadric (its sizes, e1, e2: a push does not change
    the shape) sampled densely with its analytic normals in its body frame is the ICP target; the
-   matched segment's observed points are the source. Registering the partial view to the full
+   matched segment's observed points are the source (fewer than ``min_points``: no label).
+   Registering the partial view to the full
    model gives every observed point a true counterpart on the model (the reverse would pull the
    hidden back of the model towards the visible points). open3d's ``registration_icp`` runs
    point-to-plane: the model's normals are exact, the observed points may slide along the
    model's faces instead of being held to the nearest of its discrete samples, and it converges
-   in a few iterations. ICP estimates the body-from-base transform; the label is its inverse.
+   in a few iterations. Two passes: ``coarse_distance``, then ``correspondence_distance`` as
+   the maximum correspondence distance (the recognised centre after the push may be off by more
+   than the fine one). ICP estimates the body-from-base transform; the label is its inverse.
    Initial guesses: the matched fit's centre at the before object's height with the fit's yaw
    plus ``k pi/2``, ``k = 0..3``, for a box (recognition may order the box's axes differently
    after the push), and the before yaw for a round cylinder.
@@ -37,11 +40,16 @@ Method (:func:`label_push`):
    and ``tie_rmse`` of it (the turns of a symmetric box fit alike) the one turned least from
    the before pose (a push rarely turns an object by more than 45 deg). A fitness below
    ``min_fitness`` gives no label.
-5. **Upright projection.** A result tilted more than ``max_tilt`` from upright gives no label
-   (the object toppled: its resting face, hence its upright shape, changed). Otherwise the
-   label keeps the result's xy and yaw (of its body x axis) and sits on the table: body z
-   vertical, centre height ``table_z + a3``. A round cylinder keeps its before yaw, since its
-   spin is not observable.
+5. **Upright projection.** The object *toppled* (no label: its resting face, hence its upright
+   shape, changed) when the result is tilted more than ``max_tilt`` from upright or when the
+   recognised half-height after the push differs from the one before by more than
+   ``max_height_change`` (a box fallen on another face fits its upright model almost as well).
+   Otherwise the label keeps the result's xy and yaw (of its body x axis) and sits on the
+   table: body z vertical, centre height ``table_z + a3``. A round cylinder keeps its before
+   yaw, since its spin is not observable.
+6. **Overlap.** More than ``max_intrusions`` points of *other* segments deeper than
+   ``intrusion_depth`` inside the labelled model give no label: the model was placed on a
+   piece of a neighbour (a split or merged segmentation), not on this object.
 
 Assumptions: the objects stay upright on the table plane (as :mod:`~sqpd_core.perception.
 fitting` assumes); the shape is the one recognised before the push; an object moves less than
@@ -53,7 +61,21 @@ the robot base frame (z up), lengths in metres; every point set is (M, 3) float 
 Evaluation (:func:`label_errors`, :func:`summarise_label_errors`) compares labels with reference
 poses in the *same body frame* as the labels: in simulation :func:`carried_reference` moves the
 recognised before pose by the true motion of the object, so the error is that of the labelling
-alone, not of the recognition before the push.
+alone, not of the recognition before the push (the tuple's ``poses_before`` are those
+recognised poses, so this is the error of the motion a tuple would teach).
+
+Measured (simulated cell, known objects, 2-3 per scene, one :func:`sim_bridge.push.execute_push`
+each, geometric perception path before and after, default :class:`LabelConfig`): on 45 seeded
+scenes, 98 of the 112 recognised objects labelled (53 of the 60 that moved), position error
+median 0.05 cm / p90 0.29 cm, symmetry-aware orientation error median 0.02 deg / p90 0.93 deg;
+the after-push recognition alone (the ICP's initial guess) gives 0.10 / 0.53 cm, the before poses
+(no motion) 6.5 cm median for the objects that moved. ``tests/unit/test_labelling.py`` runs 6
+of these scenes.
+
+Randomness: ``rng`` draws the model samples. open3d's ICP sums in parallel threads, so repeated
+runs on the same inputs differ by up to ~0.04 mm (measured on 20 of those scenes); with
+``open3d.utility.set_max_threads(1)`` (a process-wide setting, left to the caller) they are
+identical.
 """
 
 from __future__ import annotations
