@@ -64,13 +64,12 @@ recognised before pose by the true motion of the object, so the error is that of
 alone, not of the recognition before the push (the tuple's ``poses_before`` are those
 recognised poses, so this is the error of the motion a tuple would teach).
 
-Measured (simulated cell, known objects, 2-3 per scene, one :func:`sim_bridge.push.execute_push`
-each, geometric perception path before and after, default :class:`LabelConfig`): on 45 seeded
-scenes, 98 of the 112 recognised objects labelled (53 of the 60 that moved), position error
-median 0.05 cm / p90 0.29 cm, symmetry-aware orientation error median 0.02 deg / p90 0.93 deg;
-the after-push recognition alone (the ICP's initial guess) gives 0.10 / 0.53 cm, the before poses
-(no motion) 6.5 cm median for the objects that moved. ``tests/unit/test_labelling.py`` runs 6
-of these scenes.
+Measured by ``python -m pytest -s tests/unit/test_labelling.py -k simulated`` (simulated cell,
+6 seeded scenes of 2-3 known objects, one :func:`sim_bridge.push.execute_push` each, geometric
+perception path before and after, default :class:`LabelConfig`): 13 of the 14 recognised
+objects labelled (all 7 that moved more than 1 cm), position error median 0.09 cm / p90
+0.23 cm, symmetry-aware orientation error median 0.01 deg / p90 0.44 deg; the before poses (no
+motion) are 6.6 cm off (median) for the objects that moved.
 
 Randomness: ``rng`` draws the model samples. open3d's ICP sums in parallel threads, so repeated
 runs on the same inputs differ by up to ~0.04 mm (measured on 20 of those scenes); with
