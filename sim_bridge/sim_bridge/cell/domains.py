@@ -8,18 +8,23 @@
   does, so that a model trained on ``train`` degrades measurably on it:
 
   - objects grip the fingers more and slide on a slicker table: object lateral friction
-    0.4 -> 0.7, table 1.0 -> 0.5 (PyBullet multiplies the two, so object-table friction
-    0.4 -> 0.35 while finger-object friction grows 1.75x), spinning friction 0.002 -> 0.004 m;
-  - heavier, unevenly filled objects: mass x 1.8 and the centre of mass moved off the
-    geometric centre by (0.25, -0.2, -0.2) of the half extents in the body frame (low, so
-    objects still stand stably), which changes how a pushed object turns;
-  - a faster push, 0.05 -> 0.1 m/s (less quasi-static: the objects carry momentum);
+    0.4 -> 0.7, table 1.0 -> 0.35 (PyBullet multiplies the two, so object-table friction
+    0.4 -> 0.245 while finger-object friction grows 1.75x), spinning friction
+    0.002 -> 0.004 m;
+  - heavier, unevenly filled objects (a half-full bottle, a box with its contents in one
+    corner): mass x 1.8 and the centre of mass moved off the geometric centre by
+    (0.4, -0.3, -0.25) of the half extents in the body frame (low, so objects still stand
+    stably), which changes how a pushed object turns;
+  - a faster push, 0.05 -> 0.15 m/s (less quasi-static: the objects carry momentum and slide
+    on after the tool stops);
   - depth noise on (the time-of-flight model of :class:`CameraConfig`) on top of the point
     noise, with sigma = 0.3 mm + 1 mm per m of depth (0.8 mm at the capture pose's 0.5 m):
     with the model's default 1.5 mm base the geometric segmentation split 3-object scenes
     into 4-10 segments (8 seeded scenes), with 0.3 mm it found 3 in all 8.
 
-  Its figures (the shipped SQPD-Net's errors on each domain) are in the report that chose it.
+  A milder physics shift (table 0.5, centre of mass (0.25, -0.2, -0.2), 0.1 m/s) raised the
+  shipped SQPD-Net's position error only ~1/3 above its train-domain error on the same seeded
+  scenes (0.94 vs 0.70 cm, seed 900, first 6-7 sequences, no clouds); these values: 1.09 cm.
 
 Everything here is data: a :class:`Domain` is frozen and validated, and :func:`domain` looks
 one up by name.
@@ -70,12 +75,12 @@ DOMAINS: MappingProxyType[str, Domain] = MappingProxyType({
         CellConfig(
             object_lateral_friction=0.7,
             object_spinning_friction=0.004,
-            table_lateral_friction=0.5,
+            table_lateral_friction=0.35,
             object_mass_scale=1.8,
-            object_com_offset=(0.25, -0.2, -0.2),
+            object_com_offset=(0.4, -0.3, -0.25),
         ),
         CameraConfig(depth_noise=True, depth_noise_base=0.0003),
-        0.1,
+        0.15,
     ),
 })
 
