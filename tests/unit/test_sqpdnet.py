@@ -36,6 +36,7 @@ from sqpd_core.dynamics.features import (
     motion_labels,
     shape_class_from_exponents,
 )
+from sqpd_core.dynamics.finetune import FinetuneConfig, run_study
 from sqpd_core.dynamics.loss import push_loss
 from sqpd_core.dynamics.sqpdnet import (
     LearnedDynamics,
@@ -540,3 +541,24 @@ def test_fine_tuning_starts_from_the_init_checkpoint(splits, tmp_path: Path) -> 
     with pytest.raises(ValueError, match="holds a 'sqpdnet' model"):
         train(TrainConfig(**{**base, "model": "mlp"}, init_checkpoint=str(shipped)),
               splits["train"], splits["val"], tmp_path / "wrong", progress=False)
+
+
+def test_finetune_study_curve_and_its_base(splits, tmp_path: Path) -> None:
+    """The study's structure; fine-tuning at a vanishing rate leaves the shipped model as it is,
+    so its scores equal the unadapted model's, while a fresh network's differ."""
+    config = FinetuneConfig(pushes=(10, 30), val_fraction=0.2, finetune_epochs=1,
+                            finetune_lr=1e-12, scratch_epochs=1, baselines=("static",))
+    result = run_study(splits["train"], splits["val"], tmp_path / "study", config,
+                       progress=False)
+    assert result["pushes"] == [10, 30] and result["num_test_tuples"] == 24
+    assert result["num_val_tuples"] == round(0.2 * 48)
+    for kind in ("finetuned", "scratch"):
+        assert len(result[kind]["pos_err_cm"]) == len(result[kind]["rot_sym_err_deg"]) == 2
+        assert all(Path(c).is_file() for c in result[kind]["checkpoints"])
+    assert result["finetuned"]["pos_err_cm"] == pytest.approx(
+        [result["base"]["pos_err_cm"]] * 2, rel=1e-4)
+    assert result["scratch"]["pos_err_cm"][0] != pytest.approx(result["base"]["pos_err_cm"])
+    assert set(result) >= {"base", "static", "config"}
+    with pytest.raises(ValueError, match="fewer than 100"):
+        run_study(splits["train"], splits["val"], tmp_path / "big",
+                  FinetuneConfig(pushes=(100,), baselines=()), progress=False)

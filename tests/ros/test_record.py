@@ -1,0 +1,94 @@
+"""`sqpd record` as a user runs it, then what users do with the bag: it opens with rosbags' reader
+and with the MCAP project's own reader (the format ros2 bag and Foxglove read), and
+`sqpd dataset from-bag` cuts it into push tuples labelled by registration, whose errors against
+the simulator's ground truth in the bag are far below those of "no motion" labels.
+
+One recording (the shifted cell, a few random pushes through the whole node graph) is shared by
+the tests of this module.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
+
+from sqpd_core.data.bag_dataset import bag_to_tuples, label_error_report
+from sqpd_core.data.dataset import load_tuple, tuple_paths
+
+pytestmark = pytest.mark.ros
+
+PUSHES = 4
+RECORDED = {"/points2": "sensor_msgs/msg/PointCloud2",
+            "/depth/camera_info": "sensor_msgs/msg/CameraInfo",
+            "/joint_states": "sensor_msgs/msg/JointState",
+            "/sqpd/objects": "sqpd_interfaces/msg/SuperquadricArray",
+            "/sqpd/executed_pushes": "sqpd_interfaces/msg/ExecutedPush",
+            "/sim/object_poses": "geometry_msgs/msg/PoseArray",
+            "/sim/scene_objects": "sqpd_interfaces/msg/SuperquadricArray"}
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("record") / "shifted"
+    done = subprocess.run(
+        [sys.executable, "-m", "sqpd_core.cli", "record", "--pushes", str(PUSHES), "--out",
+         str(out), "--domain", "shifted", "--pushes-per-scene", "2", "--seed", "3"],
+        capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return out
+
+
+def test_the_bag_opens_with_rosbags_and_the_mcap_reader(bag: Path) -> None:
+    assert not bag.with_name(bag.name + ".part").exists()
+    metadata = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert metadata["storage_identifier"] == "mcap" and metadata["version"] == 9
+    [mcap_file] = bag.glob("*.mcap")
+    assert mcap_file.name == f"{bag.name}.mcap"
+    summary = json.loads((bag / "record.json").read_text())
+    assert summary["messages"]["/sqpd/executed_pushes"] == PUSHES
+
+    with AnyReader([bag]) as reader:
+        assert {t: i.msgtype for t, i in reader.topics.items()} == RECORDED
+        counts = {t: i.msgcount for t, i in reader.topics.items()}
+        assert counts == summary["messages"]
+        pushes = [c for c in reader.connections if c.topic == "/sqpd/executed_pushes"]
+        messages = [reader.deserialize(raw, c.msgtype)
+                    for c, _, raw in reader.messages(connections=pushes)]
+    assert all(m.success and m.push_speed == pytest.approx(0.1) for m in messages)
+    assert all((m.header.stamp.sec, m.header.stamp.nanosec) > (m.start.sec, m.start.nanosec)
+               for m in messages)
+
+    with mcap_file.open("rb") as stream:
+        mcap = make_reader(stream).get_summary()
+    channels = {c.topic: c for c in mcap.channels.values()}
+    assert set(channels) == set(RECORDED)
+    for topic, channel in channels.items():
+        schema = mcap.schemas[channel.schema_id]
+        assert channel.message_encoding == "cdr" and schema.encoding == "ros2msg"
+        assert schema.name == RECORDED[topic] and schema.data  # the definition travels along
+    assert sum(mcap.statistics.channel_message_counts.values()) == sum(counts.values())
+
+
+def test_from_bag_labels_pushes_better_than_no_motion(bag: Path, tmp_path: Path) -> None:
+    report = bag_to_tuples(bag, tmp_path / "tuples", progress=False)
+    assert report["pushes"] == PUSHES
+    assert report["tuples"] + sum(report["skipped"].values()) == PUSHES
+    assert report["tuples"] >= 2, report["skipped"]
+    paths = tuple_paths(tmp_path / "tuples")
+    assert len(paths) == report["tuples"]
+    item = load_tuple(paths[0])
+    assert item.poses_after.shape == item.poses_before.shape and item.push_distance > 0
+
+    errors = label_error_report(bag, tmp_path / "tuples")
+    registration, unmoved = errors["registration"], errors["no_motion"]
+    assert registration["count_labelled"] == unmoved["count_labelled"] > 0
+    assert registration["position_cm"]["median"] < 0.5
+    assert registration["position_cm"]["mean"] < 0.5 * unmoved["position_cm"]["mean"]
+    assert registration["orientation_deg"]["median"] < 3.0
