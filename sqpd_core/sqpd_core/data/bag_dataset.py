@@ -151,7 +151,7 @@ def read_recording(bag: Path, arm_id: str = "panda") -> Recording:
             if connection.topic == CLOUD_TOPIC:  # only the stamp: the header comes first
                 clouds.append(_cloud_stamp(reader, connection, raw))
                 continue
-            msg = reader.deserialize(raw, connection.msgtype)
+            msg = _message(reader, raw, connection)
             if connection.topic == JOINTS_TOPIC:
                 position = dict(zip(msg.name, msg.position, strict=False))
                 if all(n in position for n in names):
@@ -170,8 +170,13 @@ def read_recording(bag: Path, arm_id: str = "panda") -> Recording:
     return Recording(pushes, objects, joints, sorted(clouds))
 
 
+def _message(reader: AnyReader, raw: bytes, connection: Any) -> Any:
+    """One deserialized message (a rosbags dataclass of the bag's own type definition)."""
+    return reader.deserialize(raw, connection.msgtype)
+
+
 def _cloud_stamp(reader: AnyReader, connection: Any, raw: bytes) -> int:
-    return _stamp(reader.deserialize(raw, connection.msgtype).header)
+    return _stamp(_message(reader, raw, connection).header)
 
 
 def _clouds(bag: Path, stamps: set[int]) -> Iterator[tuple[int, Any]]:
@@ -179,7 +184,7 @@ def _clouds(bag: Path, stamps: set[int]) -> Iterator[tuple[int, Any]]:
     with AnyReader([Path(bag)]) as reader:
         wanted = [c for c in reader.connections if c.topic == CLOUD_TOPIC]
         for connection, _, raw in reader.messages(connections=wanted):
-            msg = reader.deserialize(raw, connection.msgtype)
+            msg = _message(reader, raw, connection)
             if _stamp(msg.header) in stamps:
                 yield _stamp(msg.header), msg
 
@@ -206,7 +211,8 @@ class _Cut:
 
 def cut_pushes(rec: Recording, settle_ns: int) -> tuple[list[_Cut], Counter[str]]:
     """The labellable pushes of a recording and why the others are not."""
-    cuts, skipped = [], Counter()
+    cuts: list[_Cut] = []
+    skipped: Counter[str] = Counter()
     object_stamps = [s for s, _ in rec.objects]
     previous_end = -1
     for index, push in enumerate(rec.pushes):
@@ -354,7 +360,7 @@ def _truth_poses(bag: Path) -> list[tuple[int, np.ndarray]]:
             raise ValueError(f"{bag}: no {TRUTH_POSES_TOPIC} (a simulated recording has it)")
         wanted = [c for c in reader.connections if c.topic == TRUTH_POSES_TOPIC]
         for connection, _, raw in reader.messages(connections=wanted):
-            msg = reader.deserialize(raw, connection.msgtype)
+            msg = _message(reader, raw, connection)
             p = np.array([(o.position.x, o.position.y, o.position.z) for o in msg.poses])
             q = np.array([(o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w)
                           for o in msg.poses])
