@@ -28,6 +28,7 @@ from sqpd_ros.task_trials import (
     _Graph,
     _reset,
     _wait_graph,
+    await_result,
 )
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
@@ -207,3 +208,19 @@ def test_a_sim_bridge_restart_mid_task_is_detected(cell) -> None:
     assert detected < TIMEOUTS["perception_timeout"] + SLACK, detected
     print(f"FAULT sim_bridge SIGKILL + restart after step 0: failed cleanly ({result.reason}: "
           f"{result.message}) {detected:.1f} s after the kill")
+
+
+def test_a_dead_mpc_planner_ends_the_clients_wait(cell) -> None:
+    # The RunTask client of sqpd task / sqpd demo must not wait out its timeout (an hour) for
+    # a result that will never come: the server leaving the graph ends the wait.
+    _reset(cell.client, cell.config, 5, CellGeometry(), None)
+    sent = cell.client.run.send_goal_async(_goal(cell.config))
+    assert cell.client.spin_until(sent.done, 60.0) and sent.result().accepted
+    killed = cell.kill("mpc_planner")
+    with pytest.raises(RuntimeError, match="left the graph"):
+        await_result(cell.client, sent.result().get_result_async(), 900.0)
+    detected = time.monotonic() - killed
+    assert detected < 60.0, detected  # Fast DDS's participant lease (20 s) plus slack
+    print(f"FAULT mpc_planner SIGKILL mid-task: the RunTask client stopped waiting "
+          f"{detected:.1f} s after the kill")
+    cell.restart("mpc_planner", PLANNER)

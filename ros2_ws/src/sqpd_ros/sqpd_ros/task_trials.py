@@ -46,6 +46,7 @@ from geometry_msgs.msg import Point, PoseArray
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
@@ -342,11 +343,24 @@ def _run_goal(client: _Client, config: TrialConfig, before: np.ndarray
     if not client.spin_until(sent.done, 60.0) or not sent.result().accepted:
         raise RuntimeError("mpc_planner did not accept the RunTask goal")
     result = sent.result().get_result_async()
-    if not client.spin_until(result.done, config.trial_timeout):
-        raise RuntimeError(f"no RunTask result within {config.trial_timeout} s")
+    await_result(client, result, config.trial_timeout)
     answer = result.result()
     client.spin_until(lambda: False, 0.2)  # the last feedback, if it trails the result
     return answer.result, int(answer.status), steps, first
+
+
+def await_result(client: _Client, result: Future, timeout: float) -> None:
+    """Spin until the RunTask ``result`` future is done; RuntimeError when ``timeout`` [s, wall]
+    passes first, or at once when the ``/sqpd/run_task`` server leaves the graph (a dead
+    mpc_planner: DDS drops its endpoints when the participant's lease expires) instead of
+    waiting out the timeout."""
+    if not client.spin_until(lambda: result.done() or not client.run.server_is_ready(), timeout):
+        raise RuntimeError(f"no RunTask result within {timeout} s")
+    if not result.done():
+        client.spin_until(result.done, 1.0)  # a result that raced the server's exit
+    if not result.done():
+        raise RuntimeError("the /sqpd/run_task server (mpc_planner) left the graph before its "
+                           "result: the run is lost")
 
 
 def _trial(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
