@@ -439,7 +439,8 @@ class MPCPlanner(Node):
     async def _action(self, handle: ServerGoalHandle, client: ActionClient, goal,
                       name: str) -> tuple[bool, str]:
         """Send ``goal`` and wait for its result: (success, message). A cancel of the run
-        cancels the goal first; an absent server or no result in time ends the run."""
+        cancels the goal first; an absent server, a server that leaves the graph while the
+        goal runs, or no result in time ends the run."""
         t = self._timeouts
         if not await self._until(handle, client.server_is_ready, t["server_timeout"]):
             raise _RunEnded("execution_failed", f"{name} is not available after "
@@ -451,12 +452,17 @@ class MPCPlanner(Node):
         if not child.accepted:
             return False, f"{name} rejected the goal"
         result = child.get_result_async()
-        try:
-            finished = await self._until(handle, result.done, t["execution_timeout"])
+        try:  # a server that leaves the graph (a dead executor) will not answer: stop then
+            finished = await self._until(
+                handle, lambda: result.done() or not client.server_is_ready(),
+                t["execution_timeout"])
         except _RunEnded:
             child.cancel_goal_async()
             await self._until(_NeverCanceled(), result.done, t["server_timeout"])
             raise
+        if finished and not result.done():
+            raise _RunEnded("execution_failed", f"{name} left the graph before its result "
+                            "(its node died?)")
         if not finished:
             child.cancel_goal_async()
             raise _RunEnded("execution_failed", f"{name} gave no result within "
