@@ -146,6 +146,15 @@ def _malformed(good: PointCloud2) -> list[tuple[str, PointCloud2, str]]:
     ]
 
 
+def _matched_publishers(ros, node):
+    """The /points2 and /joint_states publishers, once the node's readers have matched them."""
+    clouds = ros.node.create_publisher(PointCloud2, "/points2", RELIABLE)
+    states = ros.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    assert ros.spin_until(lambda: clouds.get_subscription_count() > 0
+                          and states.get_subscription_count() > 0, 60.0), node.log()
+    return clouds, states
+
+
 def _publish_until(ros, publisher, msg, condition, timeout: float = 30.0) -> bool:
     """Publish ``msg`` once a second until ``condition()`` holds (True) or ``timeout`` passes.
 
@@ -168,10 +177,7 @@ def test_bad_input_is_refused_with_a_reason_and_the_next_good_cloud_is_processed
         launch, ros) -> None:
     node = launch("cloud_preprocessor", "--ros-args", "-p", "refusal_log_period:=0.0")
     scene = _scene_clouds(ros)
-    clouds = ros.node.create_publisher(PointCloud2, "/points2", RELIABLE)
-    states = ros.node.create_publisher(JointState, "/joint_states", RELIABLE)
-    assert ros.spin_until(lambda: clouds.get_subscription_count() > 0
-                          and states.get_subscription_count() > 0, 60.0), node.log()
+    clouds, states = _matched_publishers(ros, node)
     header = Header(stamp=ros.node.get_clock().now().to_msg(), frame_id=CAMERA_FRAME)
     good = _good_cloud(header)
 
@@ -201,10 +207,7 @@ def test_refusals_are_logged_once_per_period(launch, ros) -> None:
     after them comes out, all five were handled."""
     node = launch("cloud_preprocessor")
     scene = _scene_clouds(ros)
-    clouds = ros.node.create_publisher(PointCloud2, "/points2", RELIABLE)
-    states = ros.node.create_publisher(JointState, "/joint_states", RELIABLE)
-    assert ros.spin_until(lambda: clouds.get_subscription_count() > 0
-                          and states.get_subscription_count() > 0, 60.0), node.log()
+    clouds, states = _matched_publishers(ros, node)
     header = Header(stamp=ros.node.get_clock().now().to_msg(), frame_id=CAMERA_FRAME)
     for _ in range(5):
         states.publish(_joint_state(header, list(ARM.joint_names[1:])))
@@ -224,10 +227,7 @@ def test_full_resolution_clouds_arrive_whole(launch, ros) -> None:
     them. With Fast DDS's built-in transports 1-3 of every 5 arrived here."""
     node = launch("cloud_preprocessor")
     scene = _scene_clouds(ros)
-    clouds = ros.node.create_publisher(PointCloud2, "/points2", RELIABLE)
-    states = ros.node.create_publisher(JointState, "/joint_states", RELIABLE)
-    assert ros.spin_until(lambda: clouds.get_subscription_count() > 0
-                          and states.get_subscription_count() > 0, 60.0), node.log()
+    clouds, states = _matched_publishers(ros, node)
     names = list(ARM.joint_names)
 
     def send() -> PointCloud2:
@@ -267,10 +267,7 @@ def test_a_points2_flood_is_handled_latest_wins_with_bounded_latency_and_memory(
         PointCloud2, "/sqpd/scene_cloud",
         lambda m: scene.append((time.monotonic(),
                                 m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)), RELIABLE)
-    clouds = ros.node.create_publisher(PointCloud2, "/points2", RELIABLE)
-    states = ros.node.create_publisher(JointState, "/joint_states", RELIABLE)
-    assert ros.spin_until(lambda: clouds.get_subscription_count() > 0
-                          and states.get_subscription_count() > 0, 60.0), node.log()
+    clouds, states = _matched_publishers(ros, node)
     template = _good_cloud(Header(frame_id=CAMERA_FRAME), FLOOD_SHAPE)
     names = list(ARM.joint_names)
     sent_at: dict[int, float] = {}  # stamp [ns] -> monotonic send time
