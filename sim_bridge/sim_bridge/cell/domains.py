@@ -22,9 +22,11 @@
     with the model's default 1.5 mm base the geometric segmentation split 3-object scenes
     into 4-10 segments (8 seeded scenes), with 0.3 mm it found 3 in all 8.
 
-  A milder physics shift (table 0.5, centre of mass (0.25, -0.2, -0.2), 0.1 m/s) raised the
-  shipped SQPD-Net's position error only ~1/3 above its train-domain error on the same seeded
-  scenes (0.94 vs 0.70 cm, seed 900, first 6-7 sequences, no clouds); these values: 1.09 cm.
+  Measured (``sqpd generate --domain {train,shifted} --tuples 400 --set known --seed 900``,
+  ``sqpd eval dynamics --models sqpdnet,pybullet,static``, all objects): the shipped SQPD-Net's
+  position error 0.75 cm on train, 1.09 cm on shifted; symmetry-aware orientation error 2.43
+  vs 4.02 deg. A milder physics shift (table 0.5, centre of mass (0.25, -0.2, -0.2), 0.1 m/s)
+  raised its position error only ~1/3 (0.94 vs 0.70 cm on ~100 no-cloud tuples of seed 900).
 
 Everything here is data: a :class:`Domain` is frozen and validated, and :func:`domain` looks
 one up by name.
