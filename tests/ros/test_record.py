@@ -19,6 +19,7 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
+from sim_bridge.cell.domains import domain
 from sqpd_core.data.bag_dataset import bag_to_tuples, label_error_report
 from sqpd_core.data.dataset import load_tuple, tuple_paths
 
@@ -63,7 +64,7 @@ def test_the_bag_opens_with_rosbags_and_the_mcap_reader(bag: Path) -> None:
         messages = [reader.deserialize(raw, c.msgtype)
                     for c, _, raw in reader.messages(connections=pushes)]
     assert len(messages) == PUSHES and sum(m.success for m in messages) >= 2
-    assert all(m.push_speed == pytest.approx(0.1) for m in messages)  # the shifted cell's
+    assert all(m.push_speed == pytest.approx(domain("shifted").push_speed) for m in messages)
     assert all((m.header.stamp.sec, m.header.stamp.nanosec) > (m.start.sec, m.start.nanosec)
                for m in messages)
 
