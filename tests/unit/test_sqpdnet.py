@@ -551,6 +551,7 @@ def test_finetune_study_curve_and_its_base(splits, tmp_path: Path) -> None:
     result = run_study(splits["train"], splits["val"], tmp_path / "study", config,
                        progress=False)
     assert result["pushes"] == [10, 30] and result["num_test_tuples"] == 24
+    assert result["recorded_pushes"] == [10, 30]  # tuples 000000_00.. : one per push
     assert result["num_val_tuples"] == round(0.2 * 48)
     for kind in ("finetuned", "scratch"):
         assert len(result[kind]["pos_err_cm"]) == len(result[kind]["rot_sym_err_deg"]) == 2

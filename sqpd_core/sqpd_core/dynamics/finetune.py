@@ -80,7 +80,8 @@ def run_study(recorded: Path, test: Path, out: Path, config: FinetuneConfig,
     """Run the study (module docstring) in ``out``; its figures.
 
     Returns:
-        ``{"pushes": [n, ...], "base": {pos_err_cm, rot_sym_err_deg}, "<baseline>": {...},
+        ``{"pushes": [n, ...], "recorded_pushes": [executed pushes of the recording the
+        first n tuples came from, ...], "base": {pos_err_cm, rot_sym_err_deg}, "<baseline>": {...},
         "finetuned": {"pos_err_cm": [...], "rot_sym_err_deg": [...], "checkpoints": [...]},
         "scratch": {same}, "num_test_tuples", "num_val_tuples", "config"}``, lists in the order
         of ``pushes``.
@@ -120,7 +121,11 @@ def run_study(recorded: Path, test: Path, out: Path, config: FinetuneConfig,
             models[f"{kind}_{n}"] = create_backend("sqpdnet", checkpoint=checkpoint,
                                                    precision="float32")
     scores = evaluate_models(models, test_tuples, progress=progress)["models"]
-    result: dict[str, Any] = {"pushes": list(config.pushes), "base": _figures(scores["base"])}
+    # from-bag names tuple i of a recording <push index>_00: the first n tuples came from the
+    # recording's first (largest push index + 1) executed pushes
+    recorded_pushes = [int(pool[n - 1].name.split("_")[0]) + 1 for n in config.pushes]
+    result: dict[str, Any] = {"pushes": list(config.pushes), "recorded_pushes": recorded_pushes,
+                              "base": _figures(scores["base"])}
     result |= {name: _figures(scores[name]) for name in config.baselines}
     for kind, checkpoints in runs.items():
         result[kind] = {name: [scores[f"{kind}_{n}"][name] for n in config.pushes]
