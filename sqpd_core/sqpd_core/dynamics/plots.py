@@ -280,8 +280,9 @@ def plot_finetune_curve(study: Mapping[str, Any], path: Path, title: str = "") -
         for (name, colour) in zip(lines, ("0.3", "tab:red", "tab:purple", "tab:brown"),
                                   strict=False):
             ax.axhline(study[name][key], color=colour, linestyle=":", label=name)
-        ax.set(xscale="log", xlabel="recorded pushes", ylabel=label, xticks=pushes,
-               xticklabels=[str(n) for n in pushes])
+        ax.set(xscale="log", xlabel="training tuples (labelled recorded pushes)",
+               ylabel=label, xticks=pushes, xticklabels=[str(n) for n in pushes])
+        ax.minorticks_off()
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     figure.suptitle(title or f"fine-tuning on recorded pushes: {study['num_test_tuples']} "
