@@ -408,6 +408,8 @@ def _register_eval_finetune(which: argparse._SubParsersAction) -> None:
                                             "ground truth (a simulated recording)")
     e.add_argument("--json", type=Path, required=True, help="write the figures here")
     e.add_argument("--plot", type=Path, help="PNG of the learning curve")
+    e.add_argument("--ship", type=Path, help="copy the fine-tuned checkpoint of the largest "
+                                             "size here (the JSON's \"checkpoint\")")
     e.set_defaults(func=_run_eval_finetune)
 
 
@@ -424,6 +426,14 @@ def _run_eval_finetune(args: argparse.Namespace) -> int:
         from sqpd_core.data.bag_dataset import label_error_report
 
         result["label_error"] = label_error_report(args.bag, args.recorded)
+    if args.ship:
+        import shutil
+
+        from sqpd_core.provenance import atomic_output
+
+        with atomic_output(args.ship) as tmp:
+            shutil.copyfile(result["finetuned"]["checkpoints"][-1], tmp)
+        result["checkpoint"] = str(args.ship)
     result["provenance"] = run_record(data={"recorded": args.recorded, "test": args.test},
                                       seed=args.seed)
     write_json_atomic(args.json, result)

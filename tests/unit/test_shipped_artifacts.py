@@ -204,3 +204,26 @@ def test_shipped_perception_weights_are_small_and_carry_their_provenance(
     assert Path(provenance["data"]["train"]).name == "train"
     assert provenance["git_commit"] and provenance["date"] and provenance["train_time_s"] > 0
     assert provenance["loop_config"]["threads"] == 1
+
+
+def test_the_fine_tuned_checkpoint_is_the_studys_and_carries_its_provenance() -> None:
+    """sqpdnet_shifted_dynamics.pt is what ``sqpd eval finetune --ship`` copied: the largest
+    training size's fine-tuned run, started from the shipped checkpoint (README, "Recorded-data
+    loop"); docs/results/finetune.json names it and holds one figure per size."""
+    import torch
+
+    from sqpd_core.dynamics.checkpoints import ASSETS
+
+    study = json.loads((REPO / "docs" / "results" / "finetune.json").read_text())
+    assert study["checkpoint"] == "sqpd_core/sqpd_core/assets/sqpdnet_shifted_dynamics.pt"
+    data = torch.load(ASSETS / "sqpdnet_shifted_dynamics.pt", map_location="cpu",
+                      weights_only=True)
+    provenance = data["provenance"]
+    assert data["model"] == "sqpdnet" and "sqpd eval finetune" in provenance["command"]
+    assert Path(provenance["train_config"]["init_checkpoint"]).name == "sqpdnet_dynamics.pt"
+    assert provenance["num_train_tuples"] == study["pushes"][-1]
+    for kind in ("finetuned", "scratch"):
+        for figure in ("pos_err_cm", "rot_sym_err_deg"):
+            assert len(study[kind][figure]) == len(study["pushes"])
+    assert study["label_error"]["registration"]["count_labelled"] > 0
+    assert study["pushes"] == sorted(study["pushes"])
