@@ -75,6 +75,15 @@ class _Cell:
     def restart(self, name: str, params: dict) -> None:
         self.graph.start(name, params, self.logs)
 
+    def restart_planner(self, params: dict) -> None:
+        """mpc_planner with other parameters: the old server gone from the graph (its lease
+        expired), then the new one up."""
+        self.kill("mpc_planner")
+        ready = self.client.run.server_is_ready
+        assert self.client.spin_until(lambda: not ready(), 60.0), "the old server stays"
+        self.restart("mpc_planner", params)
+        assert self.client.spin_until(ready, 60.0), self.log("mpc_planner")
+
     def log(self, name: str) -> str:
         return (self.logs / f"{name}.log").read_text()
 
@@ -167,6 +176,9 @@ def test_a_dead_perception_node_stops_the_planner(cell, node: str) -> None:
 
 
 def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
+    # A long execution timeout: the planner must notice the executor leaving the graph (DDS
+    # drops a dead participant's endpoints after its lease) well before it.
+    cell.restart_planner(PLANNER | {"execution_timeout": 120.0})
     events: dict[str, float] = {}
     seen = len(cell.trajectories)
 
@@ -184,10 +196,12 @@ def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
     assert "killed" in events, f"the run ended before a second push: {result.reason}"
     detected = time.monotonic() - events["killed"]
     assert result.reason == "execution_failed", f"{result.reason}: {result.message}"
-    assert detected < TIMEOUTS["execution_timeout"] + TIMEOUTS["server_timeout"] + SLACK
+    assert "left the graph" in result.message, result.message
+    assert detected < 60.0, detected  # the participant lease (20 s) plus slack; not 120 s
     print(f"FAULT push_executor SIGKILL mid-push: failed cleanly ({result.reason}: "
           f"{result.message}) {detected:.1f} s after the kill")
     cell.restart("push_executor", {})
+    cell.restart_planner(PLANNER)
 
 
 def test_a_sim_bridge_restart_mid_task_is_detected(cell) -> None:
