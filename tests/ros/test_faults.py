@@ -18,9 +18,11 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
 from sqpd_core.cell import CellGeometry
+from sqpd_interfaces.msg import SuperquadricArray
 from sqpd_ros.task_trials import (
     TrialConfig,
     _Client,
@@ -65,6 +67,10 @@ class _Cell:
         self.client.node.create_subscription(
             JointTrajectory, "/panda_arm_controller/joint_trajectory",
             lambda _: self.trajectories.append(time.monotonic()), 10)
+        self.objects: list[float] = []  # monotonic receive time of each /sqpd/objects
+        self.client.node.create_subscription(
+            SuperquadricArray, "/sqpd/objects", lambda _: self.objects.append(time.monotonic()),
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         _wait_graph(self.client, self.config, self.graph)
 
     def kill(self, name: str) -> float:
@@ -74,6 +80,15 @@ class _Cell:
 
     def restart(self, name: str, params: dict) -> None:
         self.graph.start(name, params, self.logs)
+
+    def restart_perception(self, name: str) -> None:
+        """A perception node back, and /sqpd/objects flowing again: the next run must not
+        start while the restarted node is still loading (its first step would time out)."""
+        restarted = time.monotonic()
+        self.restart(name, {})
+        flowing = lambda: any(t > restarted for t in self.objects)  # noqa: E731
+        assert self.client.spin_until(flowing, 120.0), \
+            f"no /sqpd/objects after restarting {name}: {self.log(name)[-2000:]}"
 
     def restart_planner(self, params: dict) -> None:
         """mpc_planner with other parameters: the old server gone from the graph (its lease
@@ -153,6 +168,8 @@ def test_planner_fails_cleanly_without_dynamics_server(cell) -> None:
     print(f"FAULT dynamics_server SIGKILL after step 0, not restarted: failed cleanly "
           f"({result.reason}: {result.message}) {detected:.1f} s after the kill")
     cell.restart("dynamics_server", DYNAMICS)
+    assert cell.client.spin_until(cell.client.predict.service_is_ready, 120.0), \
+        cell.log("dynamics_server")[-2000:]
 
 
 @pytest.mark.parametrize("node", ["cloud_preprocessor", "segmentation", "recognition"])
@@ -166,13 +183,14 @@ def test_a_dead_perception_node_stops_the_planner(cell, node: str) -> None:
             events["killed"] = cell.kill(node)
 
     result, steps = cell.run(2, on_step)
+    assert "killed" in events, f"the run ended before step 0: {result.reason} ({result.message})"
     detected = time.monotonic() - events["killed"]
     assert result.reason == "perception_timeout", f"{result.reason}: {result.message}"
     assert len(steps) == 1, "a push was planned without a fresh observation"
     assert detected < TIMEOUTS["perception_timeout"] + TIMEOUTS["execution_timeout"] + SLACK
     print(f"FAULT {node} SIGKILL after step 0: failed cleanly ({result.reason}: "
           f"{result.message}) {detected:.1f} s after the kill")
-    cell.restart(node, {})
+    cell.restart_perception(node)
 
 
 def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
