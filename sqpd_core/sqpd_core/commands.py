@@ -445,7 +445,8 @@ def _run_eval_finetune(args: argparse.Namespace) -> int:
 
 
 def register_dataset(subparsers: argparse._SubParsersAction) -> None:
-    """``sqpd dataset from-bag`` / ``label-error``: push tuples from a recording of the cell."""
+    """``sqpd dataset from-bag`` / ``label-error`` / ``truth-tuples``: push tuples from a
+    recording of the cell."""
     p = subparsers.add_parser("dataset", help="push tuples from a rosbag2 recording",
                               description="Turn a recording of the cell into push tuples.")
     which = p.add_subparsers(dest="action", metavar="ACTION", required=True)
@@ -476,6 +477,20 @@ def register_dataset(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--data", type=Path, required=True, help="what from-bag wrote")
     e.add_argument("--json", type=Path, help="write the figures here")
     e.set_defaults(func=_run_label_error)
+    t = which.add_parser(
+        "truth-tuples", help="diagnosis: a simulated recording's tuples with its ground truth",
+        description="Rewrite the tuples from-bag wrote with the simulator's ground truth in the "
+                    "bag, to tell how much of a fine-tuning result is the labels' doing: "
+                    "--replace labels keeps the recognised objects and replaces each label by "
+                    "the true motion; --replace all writes the true shapes and poses (the tuple "
+                    "sqpd generate would have written for the push). A diagnosis only: the "
+                    "recorded-data loop itself never reads ground truth.")
+    t.add_argument("bag", type=Path, help="bag directory (a simulated recording)")
+    t.add_argument("--data", type=Path, required=True, help="what from-bag wrote")
+    t.add_argument("--out", type=Path, required=True, help="split directory to write")
+    t.add_argument("--replace", choices=("labels", "all"), required=True,
+                   help="what the truth replaces")
+    t.set_defaults(func=_run_truth_tuples)
 
 
 def _run_from_bag(args: argparse.Namespace) -> int:
@@ -490,6 +505,15 @@ def _run_from_bag(args: argparse.Namespace) -> int:
         raise SystemExit(f"dataset from-bag: {args.bag} is not a bag directory")
     report = bag_to_tuples(args.bag, args.out, BagConfig(**options))
     print(json.dumps({k: report[k] for k in ("bag", "out", "pushes", "tuples", "skipped")}))
+    return 0
+
+
+def _run_truth_tuples(args: argparse.Namespace) -> int:
+    from sqpd_core.data.bag_dataset import truth_tuples
+
+    written, left_out = truth_tuples(args.bag, args.data, args.out, args.replace)
+    print(json.dumps({"out": str(args.out), "tuples": written, "left_out": left_out,
+                      "replace": args.replace}))
     return 0
 
 

@@ -1,7 +1,8 @@
 """`sqpd record` as a user runs it, then what users do with the bag: it opens with rosbags' reader
 and with the MCAP project's own reader (the format ros2 bag and Foxglove read), and
 `sqpd dataset from-bag` cuts it into push tuples labelled by registration, whose errors against
-the simulator's ground truth in the bag are far below those of "no motion" labels.
+the simulator's ground truth in the bag are far below those of "no motion" labels; and
+`sqpd dataset truth-tuples` rewrites them with that ground truth (the diagnosis).
 
 One recording (the shifted cell, a few random pushes through the whole node graph) is shared by
 the tests of this module.
@@ -14,13 +15,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
 from sim_bridge.cell.domains import domain
-from sqpd_core.data.bag_dataset import bag_to_tuples, label_error_report
+from sqpd_core.data.bag_dataset import bag_to_tuples, label_error_report, truth_tuples
 from sqpd_core.data.dataset import load_tuple, tuple_paths
 
 pytestmark = pytest.mark.ros
@@ -95,3 +97,31 @@ def test_from_bag_labels_pushes_better_than_no_motion(bag: Path, tmp_path: Path)
     assert registration["position_cm"]["median"] < 0.5
     assert registration["position_cm"]["mean"] < unmoved["position_cm"]["mean"]
     assert registration["orientation_deg"]["median"] < 3.0
+
+
+def test_truth_tuples_replace_the_labels_or_everything_with_the_truth(bag: Path,
+                                                                       tmp_path: Path) -> None:
+    bag_to_tuples(bag, tmp_path / "tuples", progress=False)
+    labelled = {p.name: load_tuple(p) for p in tuple_paths(tmp_path / "tuples")}
+
+    written, left_out = truth_tuples(bag, tmp_path / "tuples", tmp_path / "labels", "labels")
+    assert written + left_out == len(labelled) and written > 0
+    # the replaced labels are the reference label-error scores against: no error left
+    errors = label_error_report(bag, tmp_path / "labels")["registration"]
+    assert errors["count_labelled"] > 0 and errors["position_cm"]["mean"] < 1e-6
+    for path in tuple_paths(tmp_path / "labels"):
+        item, original = load_tuple(path), labelled[path.name]
+        np.testing.assert_array_equal(item.poses_before, original.poses_before)
+        np.testing.assert_array_equal(item.sizes, original.sizes)
+
+    truth_tuples(bag, tmp_path / "tuples", tmp_path / "all", "all")
+    with AnyReader([bag]) as reader:
+        scenes = [c for c in reader.connections if c.topic == "/sim/scene_objects"]
+        true_sizes = [np.array([o.size for o in reader.deserialize(raw, c.msgtype).objects])
+                      for c, _, raw in reader.messages(connections=scenes)]
+    for path in tuple_paths(tmp_path / "all"):
+        item = load_tuple(path)
+        assert any(s.shape == item.sizes.shape and np.allclose(s, item.sizes) for s in true_sizes)
+        assert not np.array_equal(item.poses_before, labelled[path.name].poses_before)
+    with pytest.raises(ValueError, match="replace_what"):
+        truth_tuples(bag, tmp_path / "tuples", tmp_path / "x", "poses")

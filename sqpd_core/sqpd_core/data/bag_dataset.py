@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import json
 import math
-from bisect import bisect_left
+from bisect import bisect_left, bisect_right
 from collections import Counter
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -313,6 +313,42 @@ def _tuple(cut: _Cut, after: list, config: BagConfig) -> PushTuple:
         sequence=np.array(cut.index, dtype=np.int64), step=np.array(0, dtype=np.int64))
 
 
+@dataclass(frozen=True)
+class _TruthPair:
+    """The simulator's truth around one labelled push (scene order), matched to the tuple."""
+
+    before: np.ndarray  # (M, 4, 4) float64 true poses before the push, base frame [m]
+    after: np.ndarray  # (M, 4, 4) float64 true poses after it [m]
+    sizes: np.ndarray  # (M, 3) float64 true half-extents [m]
+    e1: np.ndarray  # (M,) float64 true exponents
+    e2: np.ndarray  # (M,) float64
+    rows: np.ndarray  # (K,) int indices of the tuple's recognised objects ...
+    cols: np.ndarray  # (K,) int ... and of the true objects matched to them
+
+
+def _truth_of_labelled(bag: Path, data: Path) -> Iterator[tuple[dict, PushTuple, _TruthPair]]:
+    """For every tuple ``from-bag`` wrote to ``data``: its report entry, the tuple, and the
+    simulator's truth around its push (from ``bag``), true objects matched to the recognised
+    ones by their centres before the push (Hungarian; a recognised object left without a true
+    one is left out of ``rows``)."""
+    report = _read_report(data)
+    truth = _truth_poses(bag)
+    stamps = [s for s, _ in truth]
+    scenes = _truth_scenes(bag)
+    scene_stamps = [s for s, *_ in scenes]
+    for item in report["labelled"]:
+        sample = _load(data, item["push"])
+        before = _nearest(truth, stamps, item["before_ns"])
+        after = _nearest(truth, stamps, item["after_ns"])
+        k = bisect_right(scene_stamps, item["before_ns"]) - 1
+        if k < 0 or len(scenes[k][1]) != len(before):
+            raise ValueError(f"{bag}: no {TRUTH_SCENE_TOPIC} message of the scene of push "
+                             f"{item['push']}")
+        d = np.linalg.norm(sample.poses_before[:, None, :2, 3] - before[None, :, :2, 3], axis=-1)
+        rows, cols = linear_sum_assignment(d)
+        yield item, sample, _TruthPair(before, after, *scenes[k][1:], rows, cols)
+
+
 def label_error_report(bag: Path, data: Path) -> dict[str, Any]:
     """Errors of the labels in ``data`` (written by :func:`bag_to_tuples` from ``bag``) against
     the simulator's ground truth recorded in ``bag`` (``/sim/object_poses``): the reference of a
@@ -321,25 +357,59 @@ def label_error_report(bag: Path, data: Path) -> dict[str, Any]:
     ones by their centres before the push (Hungarian; a recognised object left without a true
     one is counted, not scored). Beside it the errors of "no motion" labels (the before poses)
     on the same objects."""
-    report = _read_report(data)
-    truth = _truth_poses(bag)
-    stamps = [s for s, _ in truth]
     labelled, unmoved = [], []
     spurious = 0
-    for item in report["labelled"]:
-        sample = _load(data, item["push"])
-        before = _nearest(truth, stamps, item["before_ns"])
-        after = _nearest(truth, stamps, item["after_ns"])
-        d = np.linalg.norm(sample.poses_before[:, None, :2, 3] - before[None, :, :2, 3], axis=-1)
-        rows, cols = linear_sum_assignment(d)  # a recognised object without a true one: left out
+    for _, sample, t in _truth_of_labelled(bag, data):
+        rows, cols = t.rows, t.cols
         spurious += sample.num_objects - len(rows)
-        reference = carried_reference(before[cols], after[cols], sample.poses_before[rows])
+        reference = carried_reference(t.before[cols], t.after[cols], sample.poses_before[rows])
         args = (reference, sample.sizes[rows], sample.e1[rows], sample.e2[rows])
         labelled.append(label_errors(list(sample.poses_after[rows]), *args))
         unmoved.append(label_errors(list(sample.poses_before[rows]), *args))
     return {"tuples": len(labelled), "unmatched_recognised_objects": spurious,
             "registration": summarise_label_errors(labelled),
             "no_motion": summarise_label_errors(unmoved)}
+
+
+#: What :func:`truth_tuples` replaces: the labels only, or the recognised inputs too.
+TRUTH_VARIANTS = ("labels", "all")
+
+
+def truth_tuples(bag: Path, data: Path, out: Path, replace_what: str) -> tuple[int, int]:
+    """Diagnosis of a simulated recording: the tuples ``from-bag`` wrote to ``data``, rewritten
+    to ``out`` with the simulator's truth from ``bag``, to tell the labels' share of a result
+    from the rest (never a training set for the loop itself, which must not read ground truth).
+
+    ``replace_what`` = ``labels``: the recognised objects before the push stay, each label is the
+    recognised pose carried by the true motion (:func:`label_error_report`'s reference);
+    ``all``: the true shapes and the true poses before and after (the tuple ``sqpd generate``
+    would have written for the push). The from-bag report is copied along (less the tuples
+    left out), so ``label-error`` runs on ``out``. Returns the numbers of tuples written and left
+    out (those with a recognised object that no true object matches).
+    """
+    if replace_what not in TRUTH_VARIANTS:
+        raise ValueError(f"replace_what: expected one of {TRUTH_VARIANTS}, got {replace_what!r}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    kept, left_out = [], 0
+    for item, sample, t in _truth_of_labelled(bag, data):
+        if len(t.rows) != sample.num_objects:  # a spurious recognised object has no truth
+            left_out += 1
+            continue
+        if replace_what == "labels":
+            after = sample.poses_after.copy()
+            after[t.rows] = carried_reference(t.before[t.cols], t.after[t.cols],
+                                              sample.poses_before[t.rows])
+            sample = replace(sample, poses_after=after)
+        else:
+            sample = replace(
+                sample, names=np.array([f"true_{i}" for i in range(len(t.sizes))]),
+                shape_class=shape_class_from_exponents(t.e1, t.e2), sizes=t.sizes, e1=t.e1,
+                e2=t.e2, poses_before=t.before, poses_after=t.after)
+        save_tuple(out, sample)
+        kept.append(item)
+    write_json_atomic(out / REPORT_FILE, _read_report(data) | {"labelled": kept})
+    return len(kept), left_out
 
 
 def _read_report(data: Path) -> dict[str, Any]:
@@ -366,6 +436,23 @@ def _truth_poses(bag: Path) -> list[tuple[int, np.ndarray]]:
                           for o in msg.poses])
             out.append((_stamp(msg.header), pose_from_pos_quat(p.reshape(-1, 3),
                                                                q.reshape(-1, 4))))
+    out.sort(key=lambda item: item[0])
+    return out
+
+
+def _truth_scenes(bag: Path) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    """Every ``/sim/scene_objects`` message in stamp order: (stamp [ns], (M, 3) half-extents
+    [m], (M,) e1, (M,) e2), objects in scene order (that of ``/sim/object_poses``)."""
+    out = []
+    with AnyReader([Path(bag)]) as reader:
+        if TRUTH_SCENE_TOPIC not in reader.topics:
+            raise ValueError(f"{bag}: no {TRUTH_SCENE_TOPIC} (a simulated recording has it)")
+        wanted = [c for c in reader.connections if c.topic == TRUTH_SCENE_TOPIC]
+        for connection, _, raw in reader.messages(connections=wanted):
+            msg = _message(reader, raw, connection)
+            out.append((_stamp(msg.header), np.array([o.size for o in msg.objects]).reshape(-1, 3),
+                        np.array([o.e1 for o in msg.objects]),
+                        np.array([o.e2 for o in msg.objects])))
     out.sort(key=lambda item: item[0])
     return out
 
