@@ -503,7 +503,10 @@ def _run_from_bag(args: argparse.Namespace) -> int:
         options["hand_to_camera"] = tuple(map(tuple, pose.tolist()))
     if not args.bag.is_dir():
         raise SystemExit(f"dataset from-bag: {args.bag} is not a bag directory")
-    report = bag_to_tuples(args.bag, args.out, BagConfig(**options))
+    try:
+        report = bag_to_tuples(args.bag, args.out, BagConfig(**options))
+    except ValueError as error:
+        raise SystemExit(f"dataset from-bag: {error}") from None
     print(json.dumps({k: report[k] for k in ("bag", "out", "pushes", "tuples", "skipped")}))
     return 0
 
@@ -511,7 +514,10 @@ def _run_from_bag(args: argparse.Namespace) -> int:
 def _run_truth_tuples(args: argparse.Namespace) -> int:
     from sqpd_core.data.bag_dataset import truth_tuples
 
-    written, left_out = truth_tuples(args.bag, args.data, args.out, args.replace)
+    try:
+        written, left_out = truth_tuples(args.bag, args.data, args.out, args.replace)
+    except ValueError as error:
+        raise SystemExit(f"dataset truth-tuples: {error}") from None
     print(json.dumps({"out": str(args.out), "tuples": written, "left_out": left_out,
                       "replace": args.replace}))
     return 0

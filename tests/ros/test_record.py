@@ -90,6 +90,8 @@ def test_from_bag_labels_pushes_better_than_no_motion(bag: Path, tmp_path: Path)
     assert len(paths) == report["tuples"]
     item = load_tuple(paths[0])
     assert item.poses_after.shape == item.poses_before.shape and item.push_distance > 0
+    with pytest.raises(ValueError, match="holds push tuples already"):  # never mixes two runs
+        bag_to_tuples(bag, tmp_path / "tuples", progress=False)
 
     errors = label_error_report(bag, tmp_path / "tuples")
     registration, unmoved = errors["registration"], errors["no_motion"]

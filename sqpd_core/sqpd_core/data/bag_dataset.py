@@ -39,7 +39,13 @@ from tqdm import tqdm
 
 from sqpd_core import pointcloud2 as pc2
 from sqpd_core.cell import DEFAULT_HAND_TO_CAMERA, CellGeometry
-from sqpd_core.data.dataset import PushTuple, load_tuple, save_tuple, tuple_filename
+from sqpd_core.data.dataset import (
+    PushTuple,
+    load_tuple,
+    save_tuple,
+    tuple_filename,
+    tuple_paths,
+)
 from sqpd_core.data.labelling import (
     LabelConfig,
     carried_reference,
@@ -249,7 +255,14 @@ def _joints_at(rec: Recording, stamp: int, max_age_ns: int) -> np.ndarray | None
 def bag_to_tuples(bag: Path, out: Path, config: BagConfig | None = None,
                   progress: bool = True) -> dict[str, Any]:
     """Write one :class:`PushTuple` per labelled push of ``bag`` into ``out``; the report
-    (also ``out/from_bag.json``): counts, skip reasons and each tuple's registration fit."""
+    (also ``out/from_bag.json``): counts, skip reasons and each tuple's registration fit.
+
+    Raises:
+        ValueError: ``out`` holds tuples already (a split of another run would be mixed in).
+    """
+    if any(tuple_paths(out)):
+        raise ValueError(f"{out} holds push tuples already: choose a new directory (tuples "
+                         "of another run would be mixed with these)")
     config = config or BagConfig()
     rec = read_recording(bag, config.arm_id)
     cuts, skipped = cut_pushes(rec, round(config.settle_time * 1e9))
@@ -389,6 +402,8 @@ def truth_tuples(bag: Path, data: Path, out: Path, replace_what: str) -> tuple[i
     """
     if replace_what not in TRUTH_VARIANTS:
         raise ValueError(f"replace_what: expected one of {TRUTH_VARIANTS}, got {replace_what!r}")
+    if any(tuple_paths(out)):
+        raise ValueError(f"{out} holds push tuples already: choose a new directory")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     kept, left_out = [], 0
