@@ -445,8 +445,8 @@ def _run_eval_finetune(args: argparse.Namespace) -> int:
 
 
 def register_dataset(subparsers: argparse._SubParsersAction) -> None:
-    """``sqpd dataset from-bag`` / ``label-error`` / ``truth-tuples``: push tuples from a
-    recording of the cell."""
+    """``sqpd dataset from-bag`` / ``label-error`` / ``truth-tuples`` / ``truth-pushes``: push
+    tuples from a recording of the cell."""
     p = subparsers.add_parser("dataset", help="push tuples from a rosbag2 recording",
                               description="Turn a recording of the cell into push tuples.")
     which = p.add_subparsers(dest="action", metavar="ACTION", required=True)
@@ -491,6 +491,18 @@ def register_dataset(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--replace", choices=("labels", "all"), required=True,
                    help="what the truth replaces")
     t.set_defaults(func=_run_truth_tuples)
+    h = which.add_parser(
+        "truth-pushes", help="held-out set: every cut push of a simulated recording, true",
+        description="Write one tuple per push of a simulated recording that from-bag can cut "
+                    "(successful, objects recognised before, a cloud after), labelled or not, "
+                    "with the simulator's true shapes and poses: a held-out test set of the "
+                    "pushes the running cell makes (sqpd eval finetune --test). Pushes that "
+                    "toppled an object are left out. Writes the tuples and truth_pushes.json.")
+    h.add_argument("bag", type=Path, help="bag directory (a simulated recording)")
+    h.add_argument("--out", type=Path, required=True, help="split directory to write")
+    h.add_argument("--settle-time", type=float, default=0.0,
+                   help="the after pose is taken at least this long after a push [s]")
+    h.set_defaults(func=_run_truth_pushes)
 
 
 def _run_from_bag(args: argparse.Namespace) -> int:
@@ -520,6 +532,19 @@ def _run_truth_tuples(args: argparse.Namespace) -> int:
         raise SystemExit(f"dataset truth-tuples: {error}") from None
     print(json.dumps({"out": str(args.out), "tuples": written, "left_out": left_out,
                       "replace": args.replace}))
+    return 0
+
+
+def _run_truth_pushes(args: argparse.Namespace) -> int:
+    from sqpd_core.data.bag_dataset import BagConfig, truth_pushes
+
+    if not args.bag.is_dir():
+        raise SystemExit(f"dataset truth-pushes: {args.bag} is not a bag directory")
+    try:
+        report = truth_pushes(args.bag, args.out, BagConfig(settle_time=args.settle_time))
+    except ValueError as error:
+        raise SystemExit(f"dataset truth-pushes: {error}") from None
+    print(json.dumps({k: report[k] for k in ("bag", "out", "pushes", "tuples", "skipped")}))
     return 0
 
 

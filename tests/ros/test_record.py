@@ -2,7 +2,8 @@
 and with the MCAP project's own reader (the format ros2 bag and Foxglove read), and
 `sqpd dataset from-bag` cuts it into push tuples labelled by registration, whose errors against
 the simulator's ground truth in the bag are far below those of "no motion" labels; and
-`sqpd dataset truth-tuples` rewrites them with that ground truth (the diagnosis).
+`sqpd dataset truth-tuples` rewrites them with that ground truth (the diagnosis), and
+`sqpd dataset truth-pushes` writes every cut push with it (the held-out set).
 
 One recording (the shifted cell, a few random pushes through the whole node graph) is shared by
 the tests of this module.
@@ -22,7 +23,12 @@ from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
 from sim_bridge.cell.domains import domain
-from sqpd_core.data.bag_dataset import bag_to_tuples, label_error_report, truth_tuples
+from sqpd_core.data.bag_dataset import (
+    bag_to_tuples,
+    label_error_report,
+    truth_pushes,
+    truth_tuples,
+)
 from sqpd_core.data.dataset import load_tuple, tuple_paths
 
 pytestmark = pytest.mark.ros
@@ -127,3 +133,16 @@ def test_truth_tuples_replace_the_labels_or_everything_with_the_truth(bag: Path,
         assert not np.array_equal(item.poses_before, labelled[path.name].poses_before)
     with pytest.raises(ValueError, match="replace_what"):
         truth_tuples(bag, tmp_path / "tuples", tmp_path / "x", "poses")
+
+    # the held-out set: every cut push, labelled or not, with the same truth as "all"
+    report = truth_pushes(bag, tmp_path / "held_out")
+    assert report["tuples"] + sum(report["skipped"].values()) == PUSHES
+    held_out = {p.name: load_tuple(p) for p in tuple_paths(tmp_path / "held_out")}
+    assert len(held_out) == report["tuples"] > 0
+    everything = {p.name: load_tuple(p) for p in tuple_paths(tmp_path / "all")}
+    assert len(set(everything) - set(held_out)) <= report["skipped"].get("toppled", 0)
+    for name in set(everything) & set(held_out):
+        item = everything[name]
+        np.testing.assert_allclose(held_out[name].poses_before, item.poses_before)
+        np.testing.assert_allclose(held_out[name].poses_after, item.poses_after)
+        np.testing.assert_allclose(held_out[name].sizes, item.sizes)

@@ -313,13 +313,19 @@ def bag_to_tuples(bag: Path, out: Path, config: BagConfig | None = None,
 
 def _tuple(cut: _Cut, after: list, config: BagConfig) -> PushTuple:
     before = cut.before
-    e1 = np.array([o.e1 for o in before])
-    e2 = np.array([o.e2 for o in before])
+    return _push_tuple(cut, "recognised", np.stack([o.sizes for o in before]),
+                       np.array([o.e1 for o in before]), np.array([o.e2 for o in before]),
+                       np.stack([o.pose for o in before]), np.stack(after), config)
+
+
+def _push_tuple(cut: _Cut, kind: str, sizes: np.ndarray, e1: np.ndarray, e2: np.ndarray,
+                before: np.ndarray, after: np.ndarray, config: BagConfig) -> PushTuple:
+    """The tuple of ``cut``'s push: (M, 3) half-extents [m], (M,) exponents, (M, 4, 4) poses
+    before and after, base frame [m]; objects named ``<kind>_<i>``."""
     return PushTuple(
-        names=np.array([f"recognised_{i}" for i in range(len(before))]),
-        shape_class=shape_class_from_exponents(e1, e2), sizes=np.stack([o.sizes for o in before]),
-        e1=e1, e2=e2, poses_before=np.stack([o.pose for o in before]),
-        poses_after=np.stack(after), push_start=cut.push.start,
+        names=np.array([f"{kind}_{i}" for i in range(len(sizes))]),
+        shape_class=shape_class_from_exponents(e1, e2), sizes=sizes, e1=e1, e2=e2,
+        poses_before=before, poses_after=after, push_start=cut.push.start,
         push_yaw=np.array(cut.push.yaw), push_distance=np.array(cut.push.distance),
         table_z=np.array(config.table_z), cloud=np.zeros((0, 3), np.float32),
         cloud_labels=np.zeros(0, np.uint8), seed=np.array(config.seed, dtype=np.int64),
@@ -425,6 +431,56 @@ def truth_tuples(bag: Path, data: Path, out: Path, replace_what: str) -> tuple[i
         kept.append(item)
     write_json_atomic(out / REPORT_FILE, _read_report(data) | {"labelled": kept})
     return len(kept), left_out
+
+
+#: The report :func:`truth_pushes` writes next to its tuples.
+TRUTH_REPORT_FILE = "truth_pushes.json"
+
+
+def truth_pushes(bag: Path, out: Path, config: BagConfig | None = None) -> dict[str, Any]:
+    """Held-out evaluation set from a simulated recording: one tuple per push that
+    :func:`cut_pushes` cuts (successful, objects recognised before it, a cloud after it),
+    labelled by ``from-bag`` or not, with the simulator's true shapes and poses before and after.
+    A model is then scored on the pushes the running cell makes, not only on those the
+    labelling keeps. Left out, as ``sqpd generate`` leaves them out: pushes that toppled an
+    object (a true tilt or height change beyond :class:`LabelConfig`'s limits). The report (also
+    ``out/truth_pushes.json``): counts and the reasons pushes were left out.
+
+    Raises:
+        ValueError: ``out`` holds tuples already, or ``bag`` has no ground truth.
+    """
+    if any(tuple_paths(out)):
+        raise ValueError(f"{out} holds push tuples already: choose a new directory")
+    config = config or BagConfig()
+    rec = read_recording(bag, config.arm_id)
+    cuts, skipped = cut_pushes(rec, round(config.settle_time * 1e9))
+    truth = _truth_poses(bag)
+    stamps = [s for s, _ in truth]
+    scenes = _truth_scenes(bag)
+    scene_stamps = [s for s, *_ in scenes]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for cut in cuts:
+        before = _nearest(truth, stamps, cut.before_ns)
+        after = _nearest(truth, stamps, cut.after_ns)
+        k = bisect_right(scene_stamps, cut.before_ns) - 1
+        if k < 0 or len(scenes[k][1]) != len(before) or len(after) != len(before):
+            skipped["no_truth"] += 1
+            continue
+        _, sizes, e1, e2 = scenes[k]
+        tilt = np.arccos(np.clip(np.einsum("mi,mi->m", before[:, :3, 2], after[:, :3, 2]),
+                                 -1.0, 1.0))
+        rise = np.abs(after[:, 2, 3] - before[:, 2, 3])
+        if np.any(tilt > config.label.max_tilt) or np.any(rise > config.label.max_height_change):
+            skipped["toppled"] += 1
+            continue
+        save_tuple(out, _push_tuple(cut, "true", sizes, e1, e2, before, after, config))
+        written.append(cut.index)
+    report = {"bag": str(bag), "out": str(out), "pushes": len(rec.pushes),
+              "tuples": len(written), "skipped": dict(skipped), "written": written}
+    write_json_atomic(out / TRUTH_REPORT_FILE, report)
+    return report
 
 
 def _read_report(data: Path) -> dict[str, Any]:
