@@ -242,14 +242,19 @@ def cut_pushes(rec: Recording, settle_ns: int) -> tuple[list[_Cut], Counter[str]
     return cuts, skipped
 
 
-def _joints_at(rec: Recording, stamp: int, max_age_ns: int) -> np.ndarray | None:
-    stamps = [s for s, _ in rec.joints]
+def _nearest_index(stamps: list[int], stamp: int) -> int | None:
+    """Index of the stamp in sorted ``stamps`` [ns] nearest ``stamp`` [ns]; None if empty."""
     k = bisect_left(stamps, stamp)
     near = [i for i in (k - 1, k) if 0 <= i < len(stamps)]
-    if not near:
+    return min(near, key=lambda i: abs(stamps[i] - stamp)) if near else None
+
+
+def _joints_at(rec: Recording, stamp: int, max_age_ns: int) -> np.ndarray | None:
+    stamps = [s for s, _ in rec.joints]
+    best = _nearest_index(stamps, stamp)
+    if best is None or abs(stamps[best] - stamp) > max_age_ns:
         return None
-    best = min(near, key=lambda i: abs(stamps[i] - stamp))
-    return rec.joints[best][1] if abs(stamps[best] - stamp) <= max_age_ns else None
+    return rec.joints[best][1]
 
 
 def bag_to_tuples(bag: Path, out: Path, config: BagConfig | None = None,
@@ -494,41 +499,46 @@ def _load(data: Path, index: int) -> PushTuple:
     return load_tuple(Path(data) / tuple_filename(index, 0))
 
 
-def _truth_poses(bag: Path) -> list[tuple[int, np.ndarray]]:
+def _truth_messages(bag: Path, topic: str) -> list[tuple[int, Any]]:
+    """(header stamp [ns], deserialized message) of every ``topic`` message, in stamp order.
+
+    Raises:
+        ValueError: ``bag`` has no ``topic`` (only a simulated recording has ground truth).
+    """
     out = []
     with AnyReader([Path(bag)]) as reader:
-        if TRUTH_POSES_TOPIC not in reader.topics:
-            raise ValueError(f"{bag}: no {TRUTH_POSES_TOPIC} (a simulated recording has it)")
-        wanted = [c for c in reader.connections if c.topic == TRUTH_POSES_TOPIC]
+        if topic not in reader.topics:
+            raise ValueError(f"{bag}: no {topic} (a simulated recording has it)")
+        wanted = [c for c in reader.connections if c.topic == topic]
         for connection, _, raw in reader.messages(connections=wanted):
             msg = _message(reader, raw, connection)
-            p = np.array([(o.position.x, o.position.y, o.position.z) for o in msg.poses])
-            q = np.array([(o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w)
-                          for o in msg.poses])
-            out.append((_stamp(msg.header), pose_from_pos_quat(p.reshape(-1, 3),
-                                                               q.reshape(-1, 4))))
+            out.append((_stamp(msg.header), msg))
     out.sort(key=lambda item: item[0])
+    return out
+
+
+def _truth_poses(bag: Path) -> list[tuple[int, np.ndarray]]:
+    """Every ``/sim/object_poses`` message in stamp order: (stamp [ns], (M, 4, 4) object poses
+    in the robot base frame [m]), objects in scene order."""
+    out = []
+    for stamp, msg in _truth_messages(bag, TRUTH_POSES_TOPIC):
+        p = np.array([(o.position.x, o.position.y, o.position.z) for o in msg.poses])
+        q = np.array([(o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w)
+                      for o in msg.poses])
+        out.append((stamp, pose_from_pos_quat(p.reshape(-1, 3), q.reshape(-1, 4))))
     return out
 
 
 def _truth_scenes(bag: Path) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
     """Every ``/sim/scene_objects`` message in stamp order: (stamp [ns], (M, 3) half-extents
     [m], (M,) e1, (M,) e2), objects in scene order (that of ``/sim/object_poses``)."""
-    out = []
-    with AnyReader([Path(bag)]) as reader:
-        if TRUTH_SCENE_TOPIC not in reader.topics:
-            raise ValueError(f"{bag}: no {TRUTH_SCENE_TOPIC} (a simulated recording has it)")
-        wanted = [c for c in reader.connections if c.topic == TRUTH_SCENE_TOPIC]
-        for connection, _, raw in reader.messages(connections=wanted):
-            msg = _message(reader, raw, connection)
-            out.append((_stamp(msg.header), np.array([o.size for o in msg.objects]).reshape(-1, 3),
-                        np.array([o.e1 for o in msg.objects]),
-                        np.array([o.e2 for o in msg.objects])))
-    out.sort(key=lambda item: item[0])
-    return out
+    return [(stamp, np.array([o.size for o in msg.objects]).reshape(-1, 3),
+             np.array([o.e1 for o in msg.objects]), np.array([o.e2 for o in msg.objects]))
+            for stamp, msg in _truth_messages(bag, TRUTH_SCENE_TOPIC)]
 
 
 def _nearest(truth: list[tuple[int, np.ndarray]], stamps: list[int], stamp: int) -> np.ndarray:
-    k = bisect_left(stamps, stamp)
-    near = [i for i in (k - 1, k) if 0 <= i < len(stamps)]
-    return truth[min(near, key=lambda i: abs(stamps[i] - stamp))][1]
+    best = _nearest_index(stamps, stamp)
+    if best is None:
+        raise ValueError("the recording has no ground-truth poses")
+    return truth[best][1]
