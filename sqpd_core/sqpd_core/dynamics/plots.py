@@ -283,6 +283,7 @@ def plot_finetune_curve(study: Mapping[str, Any], path: Path, title: str = "") -
         ax.set(xscale="log", xlabel="training tuples (labelled recorded pushes)",
                ylabel=label, xticks=pushes, xticklabels=[str(n) for n in pushes])
         ax.minorticks_off()
+        ax.tick_params(axis="x", labelrotation=45)  # close sizes (100, 109) stay readable
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     figure.suptitle(title or f"fine-tuning on recorded pushes: {study['num_test_tuples']} "
