@@ -200,26 +200,27 @@ def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
     events: dict[str, float] = {}
     seen = len(cell.trajectories)
 
-    def on_step(step: int) -> None:
-        if step == 0:
-            events["armed"] = time.monotonic()
-
-    def killer() -> bool:  # kill as soon as the second push's trajectory is out
-        if "armed" in events and "killed" not in events and len(cell.trajectories) >= seen + 2:
+    def killer() -> None:  # kill as soon as the run's first arm trajectory is out: mid-push
+        if "killed" not in events and len(cell.trajectories) > seen:
             events["killed"] = cell.kill("push_executor")
-        return False
 
-    cell.client.node.create_timer(0.05, killer)
-    result, steps = cell.run(3, on_step)
-    assert "killed" in events, f"the run ended before a second push: {result.reason}"
-    detected = time.monotonic() - events["killed"]
+    timer = cell.client.node.create_timer(0.05, killer)
+    try:
+        result, _ = cell.run(3, lambda step: None)
+        done = time.monotonic()
+    finally:  # pass or fail, the next test gets the graph back (and no killer)
+        cell.client.node.destroy_timer(timer)
+        if "killed" in events:
+            cell.restart("push_executor", {})
+        cell.restart_planner(PLANNER)
+    assert "killed" in events, (f"no arm trajectory in the run: {result.reason} "
+                                f"({result.message}); {cell.log('push_executor')[-2000:]}")
+    detected = done - events["killed"]
     assert result.reason == "execution_failed", f"{result.reason}: {result.message}"
     assert "left the graph" in result.message, result.message
     assert detected < 60.0, detected  # the participant lease (20 s) plus slack; not 120 s
     print(f"FAULT push_executor SIGKILL mid-push: failed cleanly ({result.reason}: "
           f"{result.message}) {detected:.1f} s after the kill")
-    cell.restart("push_executor", {})
-    cell.restart_planner(PLANNER)
 
 
 def test_a_sim_bridge_restart_mid_task_is_detected(cell) -> None:
@@ -234,6 +235,7 @@ def test_a_sim_bridge_restart_mid_task_is_detected(cell) -> None:
             events["commands"] = len(cell.trajectories)
 
     result, steps = cell.run(4, on_step)
+    assert "killed" in events, f"the run ended before step 0: {result.reason} ({result.message})"
     detected = time.monotonic() - events["killed"]
     assert result.reason == "clock_jumped", f"{result.reason}: {result.message}"
     assert len(steps) == 1 and len(cell.trajectories) == events["commands"]

@@ -124,7 +124,8 @@ class TrialConfig:
 
 @dataclass
 class _Graph:
-    """The node processes of a run, each logging to ``<run_dir>/<name>.log``."""
+    """The node processes of a run, each logging to ``<run_dir>/<name>.log`` (a restarted node
+    appends: the log of the process it replaces is kept)."""
 
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
 
@@ -134,7 +135,7 @@ class _Graph:
             raise RuntimeError(f"{name} is not on PATH: build ros2_ws and `source env.sh`")
         argv = [executable, "--ros-args", "-p", "use_sim_time:=true"]
         argv += [a for k, v in params.items() for a in ("-p", f"{k}:={_param_text(v)}")]
-        log = (log_dir / f"{name}.log").open("w")
+        log = (log_dir / f"{name}.log").open("a")
         self.processes[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
                                                 start_new_session=True)
 
