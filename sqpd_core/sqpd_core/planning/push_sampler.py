@@ -36,8 +36,10 @@ from sqpd_core.data.objects import ShapeClass
 
 #: The MPC's tip_ratio [-] (the one owner; mpc_planner uses it): in the simulated cell a 4.8 cm
 #: push tipped every standing object whose footprint reached <= 2.4 cm ahead of its centre and
-#: none that reached >= 3 cm (ratio 1.6); 1.0 leaves a margin for recognised sizes.
-MPC_TIP_RATIO = 1.0
+#: none that reached >= 3 cm, so 1.6 (4.8 / 3) allows the push only where none tipped.
+#: 1.0 (a wider margin, tried first) left no 4.8 cm push on the known set's 3 cm cylinders, and
+#: height-0 pushes alone, the hand low between tall neighbours, found no push that separated them.
+MPC_TIP_RATIO = 1.6
 
 
 @dataclass(frozen=True)
