@@ -282,12 +282,18 @@ def test_refusals_are_logged_once_per_period(launch, ros) -> None:
     assert ros.spin_until(lambda: pub.get_subscription_count() > 0, 60.0), node.log()
     points = _box_points(np.random.default_rng(0))
     labels = np.ones(len(points), dtype=np.uint32)
+    # An answered cloud first: the node's reader has matched this writer (our side matching
+    # first is not enough; a cloud sent before the reader matches is dropped, not refused).
+    assert _send_until(ros, pub, _cloud(points, labels), lambda: out.messages), node.log()
     wrong = _cloud(points, labels)
     wrong.header.frame_id = "fr3_link0"
     for _ in range(5):
         pub.publish(wrong)
         ros.spin_until(lambda: False, 0.05)  # depth 1: each must reach the node on its own
-    assert _send_until(ros, pub, _cloud(points, labels), lambda: out.messages), node.log()
+    last = _cloud(points, labels)
+    last.header.stamp.sec = 7  # tells its answer from late answers to the first cloud
+    assert _send_until(ros, pub, last, lambda: any(m.header.stamp.sec == 7 for m in out.messages)
+                       ), node.log()
     assert node.log().count("refused /sqpd/segmented_cloud") == 1, node.log()
 
 
