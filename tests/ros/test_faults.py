@@ -103,6 +103,15 @@ class _Cell:
         return (self.logs / f"{name}.log").read_text()
 
     def run(self, seed_offset: int, on_step) -> tuple[object, list]:
+        """:meth:`run_once`; a scene the planner finds done before any push (every test here
+        needs a step; seen once in CI) is replaced by the seed 10 on, 3 tries at most."""
+        for offset in range(seed_offset, seed_offset + 30, 10):
+            result, steps = self.run_once(offset, on_step)
+            if steps or result.reason != "done":
+                break
+        return result, steps
+
+    def run_once(self, seed_offset: int, on_step) -> tuple[object, list]:
         """Reset a scene, send the goal; ``on_step(step)`` after each feedback; the result."""
         cell = CellGeometry()
         _reset(self.client, self.config, seed_offset, cell, None)
