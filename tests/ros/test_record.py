@@ -5,8 +5,8 @@ the simulator's ground truth in the bag are far below those of "no motion" label
 `sqpd dataset truth-tuples` rewrites them with that ground truth (the diagnosis), and
 `sqpd dataset truth-pushes` writes every cut push with it (the held-out set).
 
-One recording (the shifted cell, a few random pushes through the whole node graph) is shared by
-the tests of this module.
+One recording (the shifted cell, a few random pushes through the whole node graph in 2-object
+scenes of both object sets, then a 1-object scene) is shared by the tests of this module.
 """
 
 from __future__ import annotations
@@ -48,8 +48,8 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("record") / "shifted"
     done = subprocess.run(
         [sys.executable, "-m", "sqpd_core.cli", "record", "--pushes", str(PUSHES), "--out",
-         str(out), "--domain", "shifted", "--num-objects", "2", "--pushes-per-scene", "3",
-         "--seed", "3"],
+         str(out), "--domain", "shifted", "--num-objects", "2,1", "--task", "moving",
+         "--pushes-per-scene", "2", "--seed", "3"],
         capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     return out
@@ -85,6 +85,23 @@ def test_the_bag_opens_with_rosbags_and_the_mcap_reader(bag: Path) -> None:
         assert channel.message_encoding == "cdr" and schema.encoding == "ros2msg"
         assert schema.name == RECORDED[topic] and schema.data  # the definition travels along
     assert sum(mcap.statistics.channel_message_counts.values()) == sum(counts.values())
+
+    with AnyReader([bag]) as reader:  # --num-objects 2,1: one scene per object set each
+        scenes = [c for c in reader.connections if c.topic == "/sim/scene_objects"]
+        counts_per_scene = [len(reader.deserialize(raw, c.msgtype).objects)
+                            for c, _, raw in reader.messages(connections=scenes)]
+    assert counts_per_scene[:3] == [2, 2, 1]  # more scenes where pushes were refused
+
+
+@pytest.mark.parametrize(("settings", "message"), [
+    ({"num_objects": ()}, "num_objects"), ({"num_objects": (2, 5)}, "num_objects"),
+    ({"task": "grasping_large"}, "task"), ({"num_objects": (1, 3)}, "task moving")])
+def test_a_bad_recording_setting_is_refused_before_anything_starts(
+        settings: dict, message: str, tmp_path: Path) -> None:
+    from sqpd_ros.record import RecordConfig
+
+    with pytest.raises(ValueError, match=message):
+        RecordConfig(pushes=5, out=tmp_path / "bag", **settings)
 
 
 def test_from_bag_labels_pushes_better_than_no_motion(bag: Path, tmp_path: Path) -> None:

@@ -53,6 +53,11 @@ def _count(text: str) -> int:
     return value
 
 
+def _counts(text: str) -> tuple[int, ...]:
+    """A comma list of integers >= 0, e.g. ``1,2,3`` (argparse type)."""
+    return tuple(_count(part) for part in text.split(","))
+
+
 def _setting(text: str):
     """``PRECISION:THREADS[:DEVICE]`` -> a BenchSettings (argparse type)."""
     from sqpd_core.dynamics.registry import DEVICES, PRECISIONS
@@ -187,7 +192,13 @@ def register_record(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--domain", help="the cell's profile: train (default) or shifted (the "
                                     "held-out cell: other physics, push speed, depth noise)")
     p.add_argument("--seed", type=int, help="seed of the first scene (default 0)")
-    p.add_argument("--num-objects", type=int, help="objects per scene (default 3)")
+    p.add_argument("--num-objects", type=_counts,
+                   help="objects per scene, or a comma list of counts taking turns (each for one "
+                        "scene of every object set), e.g. 1,2,3,4 "
+                        "(default 3)")
+    p.add_argument("--task", choices=("singulation", "moving"),
+                   help="the RunTask each scene runs its random pushes under (default "
+                        "singulation; a 1-object scene needs moving)")
     p.add_argument("--pushes-per-scene", type=int, help="pushes before a new scene (default 5)")
     p.add_argument("--camera-rate", type=float, help="/points2 rate [Hz, sim time] (default 1; "
                                                      "the bag grows ~1.5 MB per cloud)")
@@ -200,7 +211,7 @@ def _run_record(args: argparse.Namespace) -> int:
     from sqpd_ros.record import RecordConfig, record
 
     given = {k: getattr(args, k) for k in ("domain", "seed", "num_objects", "pushes_per_scene",
-                                           "camera_rate") if getattr(args, k) is not None}
+                                           "camera_rate", "task") if getattr(args, k) is not None}
     summary = record(RecordConfig(pushes=args.pushes, out=args.out, **given))
     print(json.dumps({k: summary[k] for k in ("out", "domain", "scenes", "messages")}))
     return 0

@@ -3,8 +3,12 @@
 The graph is ``sqpd task``'s (:mod:`sqpd_ros.task_trials`) with the ``random`` planner: sim_bridge
 on the chosen cell profile (``--domain``; its push speed goes to push_executor), the perception
 nodes, push_executor and mpc_planner, every node on sim time. Scene after scene
-(``/sim/reset_scene``, seeded as ``sqpd task`` seeds its trials) a singulation RunTask runs with
-random pushes for at most ``pushes_per_scene`` steps, until ``pushes`` pushes were executed.
+(``/sim/reset_scene``, seeded as ``sqpd task`` seeds its trials, the object sets taking turns;
+each object count of ``num_objects`` in turn for one scene of every object set) a RunTask of
+``task`` runs with random pushes for at most ``pushes_per_scene`` steps, until ``pushes`` pushes
+were executed. The random planner's pushes do not depend on the task; the task decides when a
+scene is done early (singulation: the objects stand apart, which a 1-object scene does from the
+start; moving: every object at its goal).
 
 The bag (MCAP, :mod:`sqpd_ros.bag_recorder`) holds ``/points2``, ``/depth/camera_info``,
 ``/joint_states``, ``/sqpd/objects``, ``/sqpd/executed_pushes``, and for evaluation only the
@@ -41,6 +45,8 @@ from sqpd_ros.task_trials import (
 
 #: The executed-push topic the recording is counted by.
 EXECUTED_TOPIC = "/sqpd/executed_pushes"
+#: The tasks a recording can run its random pushes under.
+RECORD_TASKS = ("singulation", "moving")
 
 
 @dataclass(frozen=True)
@@ -51,7 +57,8 @@ class RecordConfig:
     out: Path  # the bag directory (created)
     domain: str = "train"  # the simulated cell's profile (sim_bridge.cell.domains)
     seed: int = 0  # scene seed of the first scene
-    num_objects: int = 3  # objects per scene, 1..4
+    num_objects: tuple[int, ...] = (3,)  # objects per scene, each 1..4, cycled scene by scene
+    task: str = "singulation"  # the RunTask of every scene: singulation or moving
     pushes_per_scene: int = 5  # most pushes before the next scene is dropped
     camera_rate: float = 1.0  # sim_bridge's /points2 rate [Hz, sim time]: the bag's size
 
@@ -59,12 +66,25 @@ class RecordConfig:
         if self.pushes < 1 or self.pushes_per_scene < 1:
             raise ValueError(f"pushes and pushes_per_scene must be >= 1, got {self.pushes}, "
                              f"{self.pushes_per_scene}")
+        if not self.num_objects or not all(1 <= n <= 4 for n in self.num_objects):
+            raise ValueError(f"num_objects must be counts in 1..4, got {self.num_objects}")
+        if self.task not in RECORD_TASKS:
+            raise ValueError(f"task must be one of {RECORD_TASKS}, got {self.task!r}")
+        if self.task == "singulation" and 1 in self.num_objects:
+            raise ValueError("a 1-object scene is singulated from the start: record it with "
+                             "task moving")
 
     def trials(self, run_dir: Path) -> TrialConfig:
         """The task-trial settings of the graph and its goals."""
-        return TrialConfig(task="singulation", trials=1, seed=self.seed, planner="random",
-                           num_objects=self.num_objects, max_steps=self.pushes_per_scene,
+        return TrialConfig(task=self.task, trials=1, seed=self.seed, planner="random",
+                           num_objects=self.num_objects[0], max_steps=self.pushes_per_scene,
                            camera_rate=self.camera_rate, run_dir=run_dir, domain=self.domain)
+
+
+def _scene_objects(config: RecordConfig, trials: TrialConfig, scene: int) -> int:
+    """Objects of scene ``scene``: the object sets take turns scene by scene (``_reset``), the
+    counts of ``num_objects`` round by round of them, so that every count meets every set."""
+    return config.num_objects[(scene // len(trials.object_sets)) % len(config.num_objects)]
 
 
 def _truth_msg(header: Header, poses, sizes, e1, e2) -> SuperquadricArray:
@@ -101,7 +121,8 @@ def record(config: RecordConfig, progress: bool = True) -> dict:
                    disable=not progress)
         while recorder.counts[EXECUTED_TOPIC] < config.pushes:
             left = config.pushes - recorder.counts[EXECUTED_TOPIC]
-            scene = replace(trials, max_steps=min(config.pushes_per_scene, left))
+            scene = replace(trials, max_steps=min(config.pushes_per_scene, left),
+                            num_objects=_scene_objects(config, trials, scenes))
             _, _, truth, before = _reset(client, scene, scenes, cell, None)
             header = Header(stamp=client.node.get_clock().now().to_msg(),
                             frame_id=arm_model("panda").base_frame)  # the sim's arm
