@@ -71,6 +71,11 @@ def test_the_bag_opens_with_rosbags_and_the_mcap_reader(bag: Path) -> None:
         pushes = [c for c in reader.connections if c.topic == "/sqpd/executed_pushes"]
         messages = [reader.deserialize(raw, c.msgtype)
                     for c, _, raw in reader.messages(connections=pushes)]
+        scenes = [c for c in reader.connections if c.topic == "/sim/scene_objects"]
+        counts_per_scene = [len(reader.deserialize(raw, c.msgtype).objects)
+                            for c, _, raw in reader.messages(connections=scenes)]
+    # --num-objects 2,1: one scene per object set each; more scenes where pushes were refused
+    assert counts_per_scene[:3] == [2, 2, 1]
     assert len(messages) == PUSHES and sum(m.success for m in messages) >= 2
     assert all(m.push_speed == pytest.approx(domain("shifted").push_speed) for m in messages)
     assert all((m.header.stamp.sec, m.header.stamp.nanosec) > (m.start.sec, m.start.nanosec)
@@ -85,12 +90,6 @@ def test_the_bag_opens_with_rosbags_and_the_mcap_reader(bag: Path) -> None:
         assert channel.message_encoding == "cdr" and schema.encoding == "ros2msg"
         assert schema.name == RECORDED[topic] and schema.data  # the definition travels along
     assert sum(mcap.statistics.channel_message_counts.values()) == sum(counts.values())
-
-    with AnyReader([bag]) as reader:  # --num-objects 2,1: one scene per object set each
-        scenes = [c for c in reader.connections if c.topic == "/sim/scene_objects"]
-        counts_per_scene = [len(reader.deserialize(raw, c.msgtype).objects)
-                            for c, _, raw in reader.messages(connections=scenes)]
-    assert counts_per_scene[:3] == [2, 2, 1]  # more scenes where pushes were refused
 
 
 @pytest.mark.parametrize(("settings", "message"), [

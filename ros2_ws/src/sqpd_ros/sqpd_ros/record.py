@@ -57,7 +57,7 @@ class RecordConfig:
     out: Path  # the bag directory (created)
     domain: str = "train"  # the simulated cell's profile (sim_bridge.cell.domains)
     seed: int = 0  # scene seed of the first scene
-    num_objects: tuple[int, ...] = (3,)  # objects per scene, each 1..4, cycled scene by scene
+    num_objects: tuple[int, ...] = (3,)  # objects per scene, each 1..4, in turn (_scene_objects)
     task: str = "singulation"  # the RunTask of every scene: singulation or moving
     pushes_per_scene: int = 5  # most pushes before the next scene is dropped
     camera_rate: float = 1.0  # sim_bridge's /points2 rate [Hz, sim time]: the bag's size
