@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from sqpd_core.cell import CellGeometry
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
@@ -34,9 +35,11 @@ from sqpd_core.planning.gripper import (
     Scene,
     push_collision,
     push_hand_poses,
+    sweep_collision,
 )
 from sqpd_core.planning.mpc import MPCConfig, plan_push
 from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates
+from sqpd_core.superquadrics import implicit_function, superquadric_mesh
 
 CELL = CellGeometry()
 TABLE_Z = CELL.table_z
@@ -113,6 +116,65 @@ def test_the_sweep_check_follows_the_executed_push_primitive() -> None:
     np.testing.assert_allclose(hand @ np.array([0, 0, TOOL_TIP_OFFSET, 1.0]), tip[:, 3],
                                atol=1e-12)
     np.testing.assert_allclose(hand[:3, :3], tip[:3, :3], atol=1e-12)
+
+
+def brute_force_sweep(hand_start: np.ndarray, direction: np.ndarray, length: np.ndarray,
+                      width: float, scene: Scene, check: np.ndarray,
+                      config: CollisionConfig) -> np.ndarray:
+    """The sweep test of the gripper module's docstring, every point of every pose, no pruning."""
+    step, margin = config.sweep_step, config.object_margin
+    centers, halves = config.gripper.boxes(width)
+    points = config.gripper.box_points(width)
+    hit = np.zeros(len(length), dtype=bool)
+    for k in range(len(length)):
+        ts = list(np.arange(0.0, length[k], step)) + [length[k]]
+        for t in ts:
+            rotation, position = hand_start[k, :3, :3], hand_start[k, :3, 3] + t * direction[k]
+            for n in np.flatnonzero(check[k]):
+                pose, size = scene.poses[k, n], scene.sizes[n]
+                resolution = max(2, math.ceil(2 * float(np.max(size)) / config.object_resolution))
+                body, _ = superquadric_mesh(size, scene.e1[n], scene.e2[n], resolution)
+                surface = body @ pose[:3, :3].T + pose[:3, 3]
+                for b in range(len(centers)):
+                    world = points[b] @ rotation.T + position
+                    local = (world - pose[:3, 3]) @ pose[:3, :3]
+                    inside = implicit_function(local, size + margin, scene.e1[n], scene.e2[n]) < 1
+                    in_box = (surface - position) @ rotation - centers[b]
+                    contained = np.all(np.abs(in_box) <= halves[b] + margin, axis=1)
+                    hit[k] |= bool(inside.any() or contained.any())
+    return hit
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_the_pruned_sweep_check_equals_testing_every_point(seed: int) -> None:
+    """sweep_collision's sphere / box prefilters and its point mask change no answer, for
+    tilted boxes and cylinders in any orientation near arbitrary tilted sweeps."""
+    rng = np.random.default_rng(seed)
+    n, k = int(rng.integers(1, 4)), 6
+    sizes = rng.uniform(0.008, 0.06, (n, 3))
+    e2 = rng.choice([0.2, 1.0], n)
+    poses = np.tile(np.eye(4), (k, n, 1, 1))
+    for i in range(k):
+        for j in range(n):
+            q = rng.normal(size=4)
+            poses[i, j, :3, :3] = Rotation.from_quat(q / np.linalg.norm(q)).as_matrix()
+            poses[i, j, :3, 3] = [0.45, 0.0, TABLE_Z + 0.05] + rng.uniform(-0.06, 0.06, 3)
+    scene = Scene(poses, sizes, rng.uniform(0.2, 1.0, n), e2, TABLE_Z)
+    hand = np.tile(np.eye(4), (k, 1, 1))
+    for i in range(k):
+        q = rng.normal(size=4)
+        hand[i, :3, :3] = Rotation.from_quat(q / np.linalg.norm(q)).as_matrix()
+        hand[i, :3, 3] = [0.45, 0.0, TABLE_Z + 0.05] + rng.uniform(-0.2, 0.2, 3)
+    direction = rng.normal(size=(k, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    length = rng.uniform(0.0, 0.12, k)
+    check = rng.random((k, n)) < 0.8
+    width = float(rng.choice([0.0, 0.08]))
+    config = CollisionConfig()
+    expected = brute_force_sweep(hand, direction, length, width, scene, check, config)
+    np.testing.assert_array_equal(
+        sweep_collision(hand, direction, length, width, scene, check, config), expected)
 
 
 # --- grasps and IK ---------------------------------------------------------------------------

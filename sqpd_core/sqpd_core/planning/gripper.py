@@ -36,6 +36,7 @@ directions, so nothing passes between two checked poses.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -106,9 +107,18 @@ class GripperModel:
         Returns:
             4 arrays (P_b, 3) float64 [m], in the order of :data:`BOX_NAMES`.
         """
-        centers, halves = self.boxes(width)
-        return [_box_surface(c, h, self.point_spacing) for c, h in zip(centers, halves,
-                                                                        strict=True)]
+        return list(_gripper_surface(self, width))
+
+
+@functools.lru_cache(maxsize=8)
+def _gripper_surface(gripper: GripperModel, width: float) -> tuple[np.ndarray, ...]:
+    """:meth:`GripperModel.box_points`, computed once per model and opening (read-only)."""
+    centers, halves = gripper.boxes(width)
+    points = tuple(_box_surface(c, h, gripper.point_spacing)
+                   for c, h in zip(centers, halves, strict=True))
+    for p in points:
+        p.flags.writeable = False
+    return points
 
 
 def _box_surface(center: np.ndarray, half: np.ndarray, spacing: float) -> np.ndarray:
@@ -254,10 +264,52 @@ def table_collision(hand: np.ndarray, width: float, table_z: float,
 
 def _object_points(size: np.ndarray, e1: float, e2: float, spacing: float) -> np.ndarray:
     """(V, 3) float64 points [m] on a superquadric's surface, body frame, about ``spacing``
-    apart (mesh vertices, deterministic)."""
-    resolution = max(2, math.ceil(2 * float(np.max(size)) / spacing))
-    vertices, _ = superquadric_mesh(size, e1, e2, resolution)
+    apart (mesh vertices, deterministic; read-only, computed once per shape)."""
+    return _object_surface(tuple(float(v) for v in size), float(e1), float(e2), spacing)
+
+
+@functools.lru_cache(maxsize=64)
+def _object_surface(size: tuple[float, float, float], e1: float, e2: float,
+                    spacing: float) -> np.ndarray:
+    """The cached body of :func:`_object_points`."""
+    resolution = max(2, math.ceil(2 * max(size) / spacing))
+    vertices, _ = superquadric_mesh(np.array(size), e1, e2, resolution)
+    vertices.flags.writeable = False
     return vertices
+
+
+def _boxes_overlap(half_a: np.ndarray, rotation: np.ndarray, centre: np.ndarray,
+                   half_b: np.ndarray) -> np.ndarray:
+    """Whether pairs of oriented boxes overlap, by the separating axis theorem (15 axes).
+
+    Box A is axis-aligned at the origin of its frame; box B has its axes as the columns of
+    ``rotation`` and its centre at ``centre``, both in A's frame. Touching counts as overlap,
+    and near-parallel edges are treated as overlapping (the test only ever says "maybe").
+
+    Args:
+        half_a: (T, 3) or (3,) float64 half-extents of A [m].
+        rotation: (T, 3, 3) float64, B's axes in A's frame.
+        centre: (T, 3) float64, B's centre in A's frame [m].
+        half_b: (3,) float64 half-extents of B [m].
+
+    Returns:
+        (T,) bool, False only where a separating axis exists.
+    """
+    a = np.broadcast_to(half_a, centre.shape)
+    r_abs = np.abs(rotation) + 1e-9  # (T, i, j): |A_i . B_j|
+    t = centre
+    overlap = np.all(np.abs(t) <= a + r_abs @ half_b, axis=1)  # A's face axes
+    t_b = np.einsum("ti,tij->tj", t, rotation)
+    overlap &= np.all(np.abs(t_b) <= np.einsum("ti,tij->tj", a, r_abs) + half_b, axis=1)
+    for i in range(3):  # the 9 edge-edge axes A_i x B_j
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            distance = np.abs(t[:, i2] * rotation[:, i1, j] - t[:, i1] * rotation[:, i2, j])
+            radius = (a[:, i1] * r_abs[:, i2, j] + a[:, i2] * r_abs[:, i1, j]
+                      + half_b[j1] * r_abs[:, i, j2] + half_b[j2] * r_abs[:, i, j1])
+            overlap &= distance <= radius
+    return overlap
 
 
 def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.ndarray,
@@ -267,6 +319,11 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
 
     The hand moves from ``hand_start`` by ``t * direction``, t in [0, length], its orientation
     fixed; poses every ``sweep_step`` (and the end) are tested as in the module docstring.
+    Two exact prefilters leave the point tests only for pose / box / object triples that can
+    collide: the object's bounding sphere against the box, then the object's bounding box
+    against the box (both grown by the margin); and a gripper point outside the object's
+    grown bounding box is never inside it, so the implicit function is evaluated only on the
+    points within. The result is the same as testing every point of every pose.
 
     Args:
         hand_start: (K, 4, 4) float64 hand poses at the sweep start, base frame.
@@ -288,14 +345,14 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
     box_points = config.gripper.box_points(width)
     margin = config.object_margin
     hit = np.zeros(k_count, dtype=bool)
-    rotation_t = np.swapaxes(rotation, 1, 2)
     for n in range(n_count):
         size = scene.sizes[n]
+        grown = size + margin
         body = _object_points(size, scene.e1[n], scene.e2[n], config.object_resolution)
         object_radius = float(np.linalg.norm(size)) + margin
         object_centre = scene.poses[:, n, :3, 3]  # (K, 3)
         for b in range(len(centers)):
-            # Prefilter: the object's bounding sphere against the box grown by the margin.
+            # Prefilter 1: the object's bounding sphere against the box grown by the margin.
             box_center = positions + (rotation @ centers[b])[:, None, :]  # (K, S, 3)
             offset = ((object_centre[:, None, :] - box_center) @ rotation)  # box frame
             gap = np.linalg.norm(np.maximum(np.abs(offset) - halves[b] - margin, 0.0), axis=-1)
@@ -304,16 +361,27 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
             if len(kk) == 0:
                 continue
             obj = scene.poses[kk, n]  # (T, 4, 4)
-            # Gripper points into the object's body frame: R_o^T (R_h p + x_h - t_o).
-            world = box_points[b] @ rotation_t[kk] + positions[kk, ss, None]
-            local = (world - obj[:, None, :3, 3]) @ obj[:, :3, :3]
-            inside = implicit_function(local, size + margin, scene.e1[n], scene.e2[n]) < 1.0
-            # Object surface points into the box frame: R_h^T (R_o v + t_o - c_box).
-            world_obj = body @ np.swapaxes(obj[:, :3, :3], 1, 2) + obj[:, None, :3, 3]
-            in_box = (world_obj - box_center[kk, ss, None]) @ rotation[kk]
-            contained = np.all(np.abs(in_box) <= halves[b] + margin, axis=-1)
-            collided = inside.any(axis=1) | contained.any(axis=1)
-            hit[kk[collided]] = True
+            # Hand frame into the object's body frame: local = A p + d, A = R_o^T R_h,
+            # d = R_o^T (x_h - t_o) (row vectors: p @ A^T + d).
+            relative = np.swapaxes(obj[:, :3, :3], 1, 2) @ rotation[kk]  # (T, 3, 3)
+            shift = np.einsum("tji,tj->ti", obj[:, :3, :3], positions[kk, ss] - obj[:, :3, 3])
+            # Prefilter 2: the object's bounding box against the box, both grown.
+            maybe = _boxes_overlap(grown, relative, relative @ centers[b] + shift,
+                                   halves[b] + margin)
+            if not maybe.any():
+                continue
+            kk, relative, shift = kk[maybe], relative[maybe], shift[maybe]
+            # Gripper points inside the object (only those within its grown bounding box).
+            local = box_points[b] @ np.swapaxes(relative, 1, 2) + shift[:, None, :]  # (T, P, 3)
+            pair, point = np.nonzero(np.all(np.abs(local) < grown, axis=-1))
+            inside = np.zeros(len(kk), dtype=bool)
+            if len(pair):
+                f = implicit_function(local[pair, point], grown, scene.e1[n], scene.e2[n])
+                inside[pair[f < 1.0]] = True
+            # Object surface points inside the box: box frame = (v - d) A - c_box.
+            in_box = (body[None] - shift[:, None, :]) @ relative - centers[b]
+            contained = np.all(np.abs(in_box) <= halves[b] + margin, axis=-1).any(axis=1)
+            hit[kk[inside | contained]] = True
     return hit
 
 
