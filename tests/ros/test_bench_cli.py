@@ -1,5 +1,6 @@
 """``sqpd bench`` end to end (static backend: the figures' structure, not their values), with a
-short load run of 4 concurrent clients: every request sent is answered, none lost."""
+short load run of 4 concurrent clients: every request sent is answered, none lost; and
+``sqpd bench --plan`` on one scene of two tasks (shipped SQPD-Net)."""
 
 from __future__ import annotations
 
@@ -48,3 +49,30 @@ def test_bench_refuses_heavy_clients_without_load_clients() -> None:
                              "static", "--heavy", "1"], timeout=60, capture_output=True,
                             text=True)
     assert result.returncode != 0 and "--heavy needs --clients" in result.stderr
+
+
+def test_plan_bench_times_and_breaks_down_mpc_steps(tmp_path: Path) -> None:
+    out = tmp_path / "plan.json"
+    run = subprocess.run([sys.executable, "-m", "sqpd_core.cli", "bench", "--plan", "1",
+                          "--plan-tasks", "singulation,grasping_clutter", "--json", str(out)],
+                         timeout=600, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    report = json.loads(out.read_text())
+    assert list(report["tasks"]) == ["singulation", "grasping_clutter"]
+    assert [(t["K"], t["H"]) for t in report["tasks"].values()] == [(300, 1), (500, 3)]
+    for step in report["steps"]:
+        parts = sum(step[p] for p in ("prediction_ms", "collision_ms", "grasp_ms", "other_ms"))
+        assert abs(parts - step["plan_ms"]) < 1e-6 * step["plan_ms"]
+        assert step["prediction_ms"] > 0 and step["collision_ms"] > 0 and step["sequences"] > 0
+        assert step["candidates"] > step["rejected"] >= 0
+    grasp = report["steps"][1]
+    assert grasp["sequences"] == 500 and grasp["grasp_ms"] > 0
+    assert report["steps"][0]["grasp_ms"] == 0.0
+    assert "| grasping_clutter | 500 | 3 |" in run.stdout
+
+
+def test_plan_bench_refuses_an_unknown_task() -> None:
+    result = subprocess.run([sys.executable, "-m", "sqpd_core.cli", "bench", "--plan", "1",
+                             "--plan-tasks", "stacking"], timeout=60, capture_output=True,
+                            text=True)
+    assert result.returncode != 0 and "--plan-tasks stacking unknown" in result.stderr

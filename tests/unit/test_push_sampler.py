@@ -10,6 +10,7 @@ from sqpd_core.geometry import make_pose, quat_to_matrix, se2_pose
 from sqpd_core.planning.push_sampler import (
     PushSamplerConfig,
     footprint_support,
+    paired_support,
     push_candidates,
     sample_push,
 )
@@ -59,6 +60,12 @@ def test_pushes_start_outside_the_footprint_and_aim_at_the_centre() -> None:
         brute = ((extreme @ poses[i, :3, :3].T)[:, :2] @ dirs.T).max(axis=0)
         got = footprint_support(poses[i:i + 1], sizes[i:i + 1], shapes[i:i + 1], dirs)[0]
         np.testing.assert_allclose(got, brute, atol=1e-5)
+    # One direction per object: the diagonal of the all-pairs table.
+    angle = rng.uniform(0, 2 * np.pi, len(poses))
+    each = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    np.testing.assert_allclose(paired_support(poses, sizes, shapes, each),
+                               np.diagonal(footprint_support(poses, sizes, shapes, each)),
+                               atol=1e-15)
 
 
 def test_sampling_is_seeded_and_uniform_over_objects() -> None:

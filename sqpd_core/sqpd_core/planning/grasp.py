@@ -26,6 +26,7 @@ terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -98,16 +99,16 @@ class GraspCandidates:
         return len(self.opening)
 
 
-def _hand_pose(approach: np.ndarray, closing: np.ndarray, tcp: np.ndarray,
-               tcp_offset: float) -> np.ndarray:
-    """(4, 4) float64 hand pose with z = ``approach``, y = ``closing`` (unit, orthogonal), tool
-    tip at ``tcp`` (3,) [m]."""
-    pose = np.eye(4)
-    pose[:3, 0] = np.cross(closing, approach)
-    pose[:3, 1] = closing
-    pose[:3, 2] = approach
-    pose[:3, 3] = tcp - tcp_offset * approach
-    return pose
+def _hand_poses(approach: np.ndarray, closing: np.ndarray, tcp: np.ndarray,
+                tcp_offset: float) -> np.ndarray:
+    """(C, 4, 4) float64 hand poses with z = ``approach``, y = ``closing`` (C, 3) (unit,
+    orthogonal), tool tip at ``tcp`` (C, 3) [m]."""
+    poses = np.tile(np.eye(4), (len(tcp), 1, 1))
+    poses[:, :3, 0] = np.cross(closing, approach)
+    poses[:, :3, 1] = closing
+    poses[:, :3, 2] = approach
+    poses[:, :3, 3] = tcp - tcp_offset * approach
+    return poses
 
 
 def grasp_candidates(pose: np.ndarray, size: np.ndarray, config: GraspConfig) -> GraspCandidates:
@@ -133,7 +134,7 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, config: GraspConfig) ->
     offsets = np.linspace(-1.0, 1.0, config.num_offsets) * config.offset_fraction
     if config.num_offsets == 1:
         offsets = np.zeros(1)
-    hands, tcps, openings, kinds = [], [], [], []
+    approaches, closings, tcps, openings, kinds = [], [], [], [], []
 
     def add(approach: np.ndarray, across: list[int], base: np.ndarray, kind: GraspKind) -> None:
         """Grasps closing along each body axis of ``across`` narrow enough for the hand."""
@@ -142,7 +143,8 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, config: GraspConfig) ->
             for offset in offsets:
                 tcp = base + offset * size[slide] * axes[slide]
                 for turn in (1.0, -1.0):  # the hand turned by pi about its approach axis
-                    hands.append(_hand_pose(approach, turn * axes[closing], tcp, tcp_offset))
+                    approaches.append(approach)
+                    closings.append(turn * axes[closing])
                     tcps.append(tcp)
                     openings.append(2 * size[closing])
                     kinds.append(kind)
@@ -159,10 +161,11 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, config: GraspConfig) ->
                 depth = min(config.grasp_depth, size[a])
                 base = np.array([*centre[:2], centre[2]]) + (size[a] - depth) * normal
                 add(-normal, [other, up], base, GraspKind.SIDE)
-    if not hands:
+    if not tcps:
         return GraspCandidates(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros(0),
                                np.zeros(0, dtype=object))
-    return GraspCandidates(np.array(hands), np.array(tcps), np.array(openings),
+    hands = _hand_poses(np.array(approaches), np.array(closings), np.array(tcps), tcp_offset)
+    return GraspCandidates(hands, np.array(tcps), np.array(openings),
                            np.array(kinds, dtype=object))
 
 
@@ -220,11 +223,15 @@ class GraspPlanner:
     """Grasp feasibility of a target in many scenes (eq. 14), for one arm.
 
     Not thread-safe (owns the pinocchio model).
+
+    Attributes:
+        elapsed_s: wall time spent in :meth:`best_grasps` so far [s].
     """
 
     def __init__(self, config: GraspConfig) -> None:
         self.config = config
         self.arm: FrankaArm = arm_model(config.arm_id)
+        self.elapsed_s = 0.0
 
     def best_grasps(self, scene: Scene, target: int) -> list[GraspChoice | None]:
         """The first valid grasp of ``target`` in each of the K scenes (None where none is).
@@ -232,6 +239,14 @@ class GraspPlanner:
         Candidates are generated per scene (the target's predicted pose), collision-checked
         in one batch, then IK runs on the collision-free ones in order until one succeeds.
         """
+        t0 = time.perf_counter()
+        try:
+            return self._best_grasps(scene, target)
+        finally:
+            self.elapsed_s += time.perf_counter() - t0
+
+    def _best_grasps(self, scene: Scene, target: int) -> list[GraspChoice | None]:
+        """The body of :meth:`best_grasps`."""
         k_count = scene.poses.shape[0]
         per_scene = [grasp_candidates(scene.poses[k, target], scene.sizes[target], self.config)
                      for k in range(k_count)]

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sqpd_core.cell import DEFAULT_HAND_TO_CAMERA
-from sqpd_core.planning.push_sampler import footprint_support
+from sqpd_core.planning.push_sampler import paired_support
 from sqpd_core.superquadrics import implicit_function, superquadric_mesh
 
 #: Names of the gripper boxes, in the order of :meth:`GripperModel.boxes`.
@@ -253,7 +253,7 @@ def table_collision(hand: np.ndarray, width: float, table_z: float,
     centers, halves = config.gripper.boxes(width)
     signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
     corners = (centers[:, None, :] + signs[None] * halves[:, None, :]).reshape(-1, 3)  # (32, 3)
-    world = np.einsum("mij,cj->mci", hand[:, :3, :3], corners) + hand[:, None, :3, 3]
+    world = corners @ np.swapaxes(hand[:, :3, :3], 1, 2) + hand[:, None, :3, 3]  # (M, 32, 3)
     low = world[..., 2] < table_z + config.table_clearance
     if config.table_footprint is not None:
         (x0, x1), (y0, y1) = config.table_footprint
@@ -319,11 +319,12 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
 
     The hand moves from ``hand_start`` by ``t * direction``, t in [0, length], its orientation
     fixed; poses every ``sweep_step`` (and the end) are tested as in the module docstring.
-    Two exact prefilters leave the point tests only for pose / box / object triples that can
-    collide: the object's bounding sphere against the box, then the object's bounding box
-    against the box (both grown by the margin); and a gripper point outside the object's
-    grown bounding box is never inside it, so the implicit function is evaluated only on the
-    points within. The result is the same as testing every point of every pose.
+    Exact prefilters leave the point tests only for pose / box / object triples that can
+    collide: per sweep, the bounding spheres of box and object against the segment the box
+    centre runs along; per pose, the object's bounding sphere against the box, then the
+    object's bounding box against the box (all grown by the margin); and a gripper point outside
+    the object's grown bounding box is never inside it, so the implicit function is evaluated
+    only on the points within. The result is the same as testing every point of every pose.
 
     Args:
         hand_start: (K, 4, 4) float64 hand poses at the sweep start, base frame.
@@ -352,14 +353,24 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
         object_radius = float(np.linalg.norm(size)) + margin
         object_centre = scene.poses[:, n, :3, 3]  # (K, 3)
         for b in range(len(centers)):
-            # Prefilter 1: the object's bounding sphere against the box grown by the margin.
-            box_center = positions + (rotation @ centers[b])[:, None, :]  # (K, S, 3)
-            offset = ((object_centre[:, None, :] - box_center) @ rotation)  # box frame
+            # Prefilter 0, per sweep: the box centre runs along a segment; the box and the
+            # object are within their bounding spheres of the segment and the object centre.
+            start_centre = hand_start[:, :3, 3] + rotation @ centers[b]  # (K, 3)
+            rel = object_centre - start_centre
+            along = np.clip(np.einsum("kd,kd->k", rel, direction), 0.0, length)
+            reach = float(np.linalg.norm(halves[b])) + margin + object_radius
+            rows = np.flatnonzero(check[:, n] & ~hit & (np.linalg.norm(
+                rel - along[:, None] * direction, axis=1) <= reach))
+            if len(rows) == 0:
+                continue
+            # Prefilter 1, per pose: the object's bounding sphere against the grown box.
+            box_center = positions[rows] + (rotation[rows] @ centers[b])[:, None, :]  # (K', S, 3)
+            offset = (object_centre[rows, None, :] - box_center) @ rotation[rows]  # box frame
             gap = np.linalg.norm(np.maximum(np.abs(offset) - halves[b] - margin, 0.0), axis=-1)
-            near = (gap <= object_radius) & check[:, n, None] & ~hit[:, None]
-            kk, ss = np.nonzero(near)
+            kk, ss = np.nonzero(gap <= object_radius)
             if len(kk) == 0:
                 continue
+            kk = rows[kk]
             obj = scene.poses[kk, n]  # (T, 4, 4)
             # Hand frame into the object's body frame: local = A p + d, A = R_o^T R_h,
             # d = R_o^T (x_h - t_o) (row vectors: p @ A^T + d).
@@ -411,9 +422,9 @@ def push_collision(scene: Scene, shape_class: np.ndarray, start: np.ndarray, yaw
     direction = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
     rows = np.arange(k_count)
     centre = scene.poses[rows, target, :2, 3]
-    # Support of the pushed object's footprint behind it (the diagonal: each push its own).
-    support = np.diagonal(footprint_support(scene.poses[rows, target], scene.sizes[target],
-                                            shape_class[target], -direction))
+    # Support of the pushed object's footprint behind it (each push its own).
+    support = paired_support(scene.poses[rows, target], scene.sizes[target],
+                             shape_class[target], -direction)
     standoff = np.einsum("kd,kd->k", centre - start[:, :2], direction)
     free = np.maximum(standoff - support, 0.0)
     others = everything.copy()

@@ -27,6 +27,7 @@ frame], height above the table [m], standoff from the object's centre [m]).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,8 +40,8 @@ from sqpd_core.planning.grasp import GraspPlanner
 from sqpd_core.planning.gripper import CollisionConfig, Scene, push_collision
 from sqpd_core.planning.push_sampler import (
     PushSamplerConfig,
-    footprint_support,
     object_tops,
+    paired_support,
     push_candidates,
     stable_heights,
 )
@@ -84,6 +85,7 @@ class MPCResult:
         valid_steps: (K,) int64 pushes of each sequence that passed the collision check.
         num_candidates: first-push candidates before the collision check.
         num_rejected: of those, rejected by it.
+        collision_s: wall time of the step's sweep collision and workspace checks [s].
     """
 
     action: np.ndarray
@@ -96,6 +98,7 @@ class MPCResult:
     valid_steps: np.ndarray
     num_candidates: int
     num_rejected: int
+    collision_s: float
 
 
 def _start_in_workspace(start: np.ndarray, cell: CellGeometry) -> np.ndarray:
@@ -115,19 +118,22 @@ def _pushable(task: Task, n: int) -> np.ndarray:
 
 def _first_pushes(objects: ObjectSet, shape_class: np.ndarray, task: Task, config: MPCConfig,
                   rng: np.random.Generator, k: int, exhaustive: bool
-                  ) -> tuple[np.ndarray, int, int]:
-    """(K', 4) float64 object-relative first pushes, the candidate count and the rejections."""
+                  ) -> tuple[np.ndarray, int, int, float]:
+    """(K', 4) float64 object-relative first pushes, the candidate count, the rejections and
+    the wall time of their collision and workspace checks [s]."""
     cands = push_candidates(objects.poses, objects.sizes, shape_class, objects.table_z,
                             config.sampler)
     keep = _pushable(task, objects.num_objects)[cands.object_index]
     index, start, yaw = cands.object_index[keep], cands.start[keep], cands.yaw[keep]
     scene = Scene(np.broadcast_to(objects.poses, (len(yaw), *objects.poses.shape)),
                   objects.sizes, objects.e1, objects.e2, objects.table_z)
+    t0 = time.perf_counter()
     hit = push_collision(scene, shape_class, start, yaw, index, config.collision)
     hit |= ~_start_in_workspace(start, config.cell)
+    collision_s = time.perf_counter() - t0
     index, start, yaw = index[~hit], start[~hit], yaw[~hit]
     if len(yaw) == 0:
-        return np.zeros((0, 4)), int(keep.sum()), int(hit.sum())
+        return np.zeros((0, 4)), int(keep.sum()), int(hit.sum()), collision_s
     if exhaustive and len(yaw) <= k:
         chosen = np.arange(len(yaw))
     else:
@@ -143,7 +149,7 @@ def _first_pushes(objects: ObjectSet, shape_class: np.ndarray, task: Task, confi
     standoff = np.einsum("kd,kd->k", objects.poses[index, :2, 3] - start[:, :2], direction)
     rows = np.stack([index.astype(np.float64), yaw, start[:, 2] - objects.table_z, standoff],
                     axis=1)
-    return rows, int(keep.sum()), int(hit.sum())
+    return rows, int(keep.sum()), int(hit.sum()), collision_s
 
 
 def _later_pushes(poses: np.ndarray, objects: ObjectSet, shape_class: np.ndarray, task: Task,
@@ -158,10 +164,8 @@ def _later_pushes(poses: np.ndarray, objects: ObjectSet, shape_class: np.ndarray
     yaw = 2 * np.pi * rng.integers(sampler.num_directions, size=k) / sampler.num_directions
     direction = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
     pushed = poses[np.arange(k), index]
-    support = np.diagonal(footprint_support(pushed, objects.sizes[index], shape_class[index],
-                                            -direction))
-    ahead = np.diagonal(footprint_support(pushed, objects.sizes[index], shape_class[index],
-                                          direction))
+    support = paired_support(pushed, objects.sizes[index], shape_class[index], -direction)
+    ahead = paired_support(pushed, objects.sizes[index], shape_class[index], direction)
     # Both conditions hold for a prefix of the ascending heights: draw among that prefix.
     fits = (heights[None, :] < tops[index, None]) & stable_heights(heights[None, :],
                                                                     ahead[:, None], sampler)
@@ -192,7 +196,7 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
     """
     horizon = config.horizon or task.default_horizon
     k = config.num_sequences
-    first, num_candidates, num_rejected = _first_pushes(
+    first, num_candidates, num_rejected, collision_s = _first_pushes(
         objects, shape_class, task, config, rng, k, exhaustive=horizon == 1)
     if len(first) == 0:
         return None
@@ -209,10 +213,12 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
                                                      config.sampler, rng)
         push = resolve_pushes(rows, ActionFrame.OBJECT_RELATIVE, poses, objects.table_z)
         if step > 0:
+            t0 = time.perf_counter()
             scene = Scene(poses, objects.sizes, objects.e1, objects.e2, objects.table_z)
             valid &= ~push_collision(scene, shape_class, push.start, push.yaw,
                                      rows[:, 0].astype(np.int64), config.collision)
             valid &= _start_in_workspace(push.start, config.cell)
+            collision_s += time.perf_counter() - t0
         nxt = model.predict(poses, objects, push)
         poses = np.where(valid[:, None, None, None], nxt, poses)
         valid_steps += valid
@@ -227,4 +233,5 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
     return MPCResult(action=actions[best, 0].copy(), start=start.start[0],
                      yaw=float(start.yaw[0]), predicted=predicted[best], cost=float(costs[best]),
                      actions=actions, costs=costs, valid_steps=valid_steps,
-                     num_candidates=num_candidates, num_rejected=num_rejected)
+                     num_candidates=num_candidates, num_rejected=num_rejected,
+                     collision_s=collision_s)

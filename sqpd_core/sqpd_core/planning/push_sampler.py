@@ -116,11 +116,33 @@ def footprint_support(poses: np.ndarray, sizes: np.ndarray, shape_class: np.ndar
     """
     u = np.concatenate([directions, np.zeros((len(directions), 1))], axis=1)  # (D, 3)
     along = np.einsum("nij,di->ndj", poses[:, :3, :3], u)  # u in body coordinates, (N, D, 3)
-    box = np.einsum("ndj,nj->nd", np.abs(along), sizes)
+    return _support(along, sizes[:, None], np.asarray(shape_class)[:, None])
+
+
+def paired_support(poses: np.ndarray, sizes: np.ndarray, shape_class: np.ndarray,
+                   directions: np.ndarray) -> np.ndarray:
+    """Support distance of object k's footprint along direction k alone: the diagonal of
+    :func:`footprint_support` without the K x K table.
+
+    Args:
+        poses: (K, 4, 4) float64, base frame. sizes: (K, 3) float64 half-extents [m].
+        shape_class: (K,) ShapeClass values. directions: (K, 2) float64 unit vectors.
+
+    Returns:
+        (K,) float64 [m].
+    """
+    u = np.concatenate([directions, np.zeros((len(directions), 1))], axis=1)  # (K, 3)
+    along = np.einsum("kij,ki->kj", poses[:, :3, :3], u)  # (K, 3)
+    return _support(along, sizes, np.asarray(shape_class))
+
+
+def _support(along: np.ndarray, sizes: np.ndarray, shape_class: np.ndarray) -> np.ndarray:
+    """Support [m] of boxes / upright-in-body-z cylinders of half-extents ``sizes`` (..., 3)
+    along body-frame unit vectors ``along`` (..., 3); ``shape_class`` (...) broadcasts."""
+    box = np.sum(np.abs(along) * sizes, axis=-1)
     radial = np.linalg.norm(along[..., :2], axis=-1)
-    cylinder = sizes[:, None, 0] * radial + sizes[:, None, 2] * np.abs(along[..., 2])
-    is_cylinder = (np.asarray(shape_class) == ShapeClass.CYLINDER)[:, None]
-    return np.where(is_cylinder, cylinder, box)
+    cylinder = sizes[..., 0] * radial + sizes[..., 2] * np.abs(along[..., 2])
+    return np.where(shape_class == ShapeClass.CYLINDER, cylinder, box)
 
 
 def stable_heights(heights: np.ndarray, ahead: np.ndarray, config: PushSamplerConfig

@@ -38,6 +38,12 @@ def register_bench(subparsers: argparse._SubParsersAction) -> None:
                         "trial, the warm-up, to the last); not a CI run")
     p.add_argument("--soak-task", default="singulation",
                    help="the task the soak repeats (default singulation)")
+    p.add_argument("--plan", type=_count, default=0, metavar="SCENES",
+                   help="instead: time SCENES MPC steps per task (sqpd task's seeded scenes, "
+                        "K=300,H=1; grasping K=500,H=3 with grasp checks), broken down into "
+                        "prediction, collision and grasp checks")
+    p.add_argument("--plan-tasks", default="",
+                   help="comma list of the tasks --plan times (default: all five)")
     p.add_argument("--json", type=Path, help="write the figures here")
     p.set_defaults(func=_run_bench)
 
@@ -81,6 +87,8 @@ def _run_bench(args: argparse.Namespace) -> int:
 
     if args.soak:
         return _run_soak(args)
+    if args.plan:
+        return _run_plan(args)
     if args.heavy and not args.clients:
         raise SystemExit("sqpd bench: --heavy needs --clients >= 1")
     if not (args.calls or args.clients):
@@ -91,6 +99,22 @@ def _run_bench(args: argparse.Namespace) -> int:
                                    settings=tuple(args.settings or DEFAULT_SETTINGS),
                                    calls=args.calls, load=load))
     print(report_table(report))
+    if args.json:
+        write_json_atomic(args.json, report)
+    return 0
+
+
+def _run_plan(args: argparse.Namespace) -> int:
+    from sqpd_core.provenance import write_json_atomic
+    from sqpd_ros.plan_bench import PLAN_CASES, plan_table, run_plan_bench
+
+    tasks = tuple(t for t in args.plan_tasks.split(",") if t) or tuple(PLAN_CASES)
+    unknown = [t for t in tasks if t not in PLAN_CASES]
+    if unknown:
+        raise SystemExit(f"sqpd bench: --plan-tasks {','.join(unknown)} unknown; one of "
+                         f"{', '.join(PLAN_CASES)}")
+    report = run_plan_bench(args.plan, tasks=tasks, backend=args.backend)
+    print(plan_table(report))
     if args.json:
         write_json_atomic(args.json, report)
     return 0

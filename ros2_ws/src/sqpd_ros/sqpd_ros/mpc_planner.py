@@ -114,19 +114,6 @@ class _RunEnded(Exception):  # noqa: N818 (control flow, not an error)
         self.message = message
 
 
-class _TimedGraspPlanner(GraspPlanner):
-    """A GraspPlanner that adds the wall time of its checks to ``elapsed_s``."""
-
-    elapsed_s = 0.0
-
-    def best_grasps(self, scene, target):
-        t0 = time.perf_counter()
-        try:
-            return super().best_grasps(scene, target)
-        finally:
-            self.elapsed_s += time.perf_counter() - t0
-
-
 @dataclass
 class _Tracked:
     """The run's state between steps: the task, the expected object count and positions."""
@@ -195,7 +182,7 @@ class MPCPlanner(Node):
                                   bounds=(0.1, 140.0))
         self._frame = arm_model(arm_id).base_frame
         self._grasp_config = GraspConfig(arm_id=arm_id, cell=self._cell)
-        self._grasp_planner: _TimedGraspPlanner | None = None
+        self._grasp_planner: GraspPlanner | None = None
         self._objects: deque[SuperquadricArray] = deque(maxlen=OBJECTS_QOS.depth)
         self._refusals = RefusalLog(self.get_logger(), 5.0)
         self._goals = 0
@@ -274,7 +261,7 @@ class MPCPlanner(Node):
         except GoalError as err:
             return self._finish(handle, _RunEnded("invalid_goal", str(err)), 0, [])
         if spec.kind in GRASP_TASKS and self._grasp_planner is None:
-            self._grasp_planner = _TimedGraspPlanner(self._grasp_config)
+            self._grasp_planner = GraspPlanner(self._grasp_config)
         after = self._clock_high = self._now_ns()  # a clock restart before the run is fine
         tracked: _Tracked | None = None
         failed: _Candidate | None = None
@@ -391,8 +378,10 @@ class MPCPlanner(Node):
         plan_s = time.perf_counter() - t0
         prediction_s = model.elapsed_s if isinstance(model, ServiceDynamics) else 0.0
         grasp_s = (grasp.elapsed_s - grasp_s) if grasp is not None else 0.0
+        # Without a plan every candidate was rejected: the step was its collision checks.
+        collision_s = plan.collision_s if plan is not None else plan_s - prediction_s - grasp_s
         times.update(plan_ms=1e3 * plan_s, prediction_ms=1e3 * prediction_s,
-                     grasp_ms=1e3 * grasp_s, collision_ms=1e3 * (plan_s - prediction_s - grasp_s))
+                     grasp_ms=1e3 * grasp_s, collision_ms=1e3 * collision_s)
         if plan is None:
             raise _RunEnded("no_valid_push", "no push candidate is collision-free")
         if not np.isfinite(plan.cost):
