@@ -203,6 +203,8 @@ def register_record(subparsers: argparse._SubParsersAction) -> None:
 
     Options left out take :class:`sqpd_ros.record.RecordConfig`'s defaults (not imported here:
     ``sqpd --help`` stays fast)."""
+    from sqpd_ros.task_command import RECORD_TASKS
+
     p = subparsers.add_parser(
         "record", help="record random pushes in the simulated cell as a rosbag2 (MCAP) bag",
         description="Start the node graph on the simulated cell (sim time, the random planner), "
@@ -220,7 +222,7 @@ def register_record(subparsers: argparse._SubParsersAction) -> None:
                    help="objects per scene, or a comma list of counts taking turns (each for one "
                         "scene of every object set), e.g. 1,2,3,4 "
                         "(default 3)")
-    p.add_argument("--task", choices=("singulation", "moving"),
+    p.add_argument("--task", choices=RECORD_TASKS,
                    help="the RunTask each scene runs its random pushes under (default "
                         "singulation; a 1-object scene needs moving)")
     p.add_argument("--pushes-per-scene", type=int, help="pushes before a new scene (default 5)")

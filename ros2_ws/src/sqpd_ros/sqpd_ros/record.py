@@ -33,6 +33,7 @@ from sqpd_interfaces.msg import SuperquadricArray
 from sqpd_ros.bag_recorder import SCENE_TRUTH_TOPIC, BagRecorder
 from sqpd_ros.conversions import superquadric_msg
 from sqpd_ros.runner import use_own_domain
+from sqpd_ros.task_command import RECORD_TASKS
 from sqpd_ros.task_trials import (
     TrialConfig,
     _Client,
@@ -45,8 +46,6 @@ from sqpd_ros.task_trials import (
 
 #: The executed-push topic the recording is counted by.
 EXECUTED_TOPIC = "/sqpd/executed_pushes"
-#: The tasks a recording can run its random pushes under.
-RECORD_TASKS = ("singulation", "moving")
 
 
 @dataclass(frozen=True)

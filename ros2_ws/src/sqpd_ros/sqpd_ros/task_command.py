@@ -10,6 +10,8 @@ from pathlib import Path
 TASKS = ("moving", "singulation", "grasping_clutter", "grasping_large", "interactive_moving")
 #: Planners of ``sqpd task``: a dynamics backend of the MPC, or ``random`` (no dynamics).
 PLANNERS = ("sqpdnet", "mlp", "pybullet", "random")
+#: The tasks ``sqpd record`` can run its random pushes under.
+RECORD_TASKS = ("singulation", "moving")
 
 
 def register_task(subparsers: argparse._SubParsersAction) -> None:
