@@ -73,7 +73,27 @@ def cell(launch, ros):
     ready = lambda: (all(c.server_is_ready() for c in clients.values())  # noqa: E731
                      and len(record["states"]) > 5)
     assert ros.spin_until(ready, 90.0), bridge.log() + executor.log()
+    _handshake(ros, clients["push"], _push_goal(np.array([0.4, 0.0, 0.3]), 0.0, 0.0))
+    _handshake(ros, clients["grasp"], ExecuteGrasp.Goal(width=0.0, force=20.0))
     return bridge, executor, clients, record
+
+
+def _handshake(ros, client: ActionClient, refused_goal, attempts: int = 10) -> None:
+    """Send a goal the executor refuses (no motion) until its result comes back.
+
+    ``server_is_ready`` means the client's request writers matched the server; the server's
+    response writers can match the client's readers later, and a response sent before that is
+    dropped ("failed to send response (timeout)"). One whole round trip shows both ways work.
+    """
+    for _ in range(attempts):
+        sent = client.send_goal_async(refused_goal)
+        if not ros.spin_until(sent.done, 3.0):
+            continue
+        result = sent.result().get_result_async()
+        if ros.spin_until(result.done, 3.0):
+            assert result.result().status == GoalStatus.STATUS_ABORTED
+            return
+    raise AssertionError(f"no round trip with the action server in {attempts} attempts")
 
 
 def _reset(ros, seed: int = SEED) -> ObjectSet:
