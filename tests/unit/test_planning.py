@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from sqpd_core.cell import CellGeometry
+from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
 from sqpd_core.dynamics.registry import create_backend
 from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
@@ -182,8 +183,27 @@ def test_the_pruned_sweep_check_equals_testing_every_point(seed: int) -> None:
 
 def test_an_object_wider_than_the_hand_every_way_has_no_grasp(planner: GraspPlanner) -> None:
     wide = boxes([(0.45, 0.05)], [(0.045, 0.05, 0.04)])
-    assert len(grasp_candidates(wide.poses[0], wide.sizes[0], planner.config)) == 0
+    assert len(grasp_candidates(wide.poses[0], wide.sizes[0], ShapeClass.BOX,
+                                planner.config)) == 0
     assert planner.terminal_cost(scene_of(wide), 0)[0] == 1.0
+
+
+def test_grasps_across_a_cylinders_round_section_close_through_its_axis() -> None:
+    config = GraspConfig()
+    pose = se2_pose(np.array([0.45]), np.array([0.05]), np.array([0.7]))[0]
+    pose[2, 3] = TABLE_Z + 0.05
+    size = np.array([0.03, 0.03, 0.05])  # a standing 6 cm cylinder, 10 cm tall
+    cylinder = grasp_candidates(pose, size, ShapeClass.CYLINDER, config)
+    top = cylinder.kind == GraspKind.TOP
+    # Top-down the fingers close across the diameter: one position, the hand turned both ways.
+    assert top.sum() == 4  # closing along body x or y, 2 turns each
+    np.testing.assert_allclose(cylinder.tcp[top, :2], np.tile(pose[:2, 3], (4, 1)), atol=1e-12)
+    box = grasp_candidates(pose, size, ShapeClass.BOX, config)
+    assert (box.kind == GraspKind.TOP).sum() == 12  # a square section: 3 positions on each face
+    # Side grasps closing along the axis (on the flat ends) still slide along the section.
+    side = ~top & np.isclose(cylinder.opening, 0.1)
+    assert not side.any()  # 10 cm does not fit the hand
+    assert len(cylinder) < len(box)
 
 
 def test_a_4cm_box_has_a_feasible_top_grasp_by_ik(planner: GraspPlanner) -> None:

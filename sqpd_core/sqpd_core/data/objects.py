@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 
 class ShapeClass(IntEnum):
@@ -18,6 +19,33 @@ class ShapeClass(IntEnum):
 
     BOX = 0
     CYLINDER = 1
+
+
+# e2 (the east-west exponent: the cross-section about body z) separates the two classes of the
+# object library: 0.2 = square cross-section (box), 1.0 = round (cylinder). The midpoint 0.6 is
+# 0.4 away from both, so a recognised box with e2 = 0.2 +- 0.1 (or a cylinder with 1.0 +- 0.3)
+# is classified right with a wide margin. e1 is 0.2 for both classes and does not decide.
+BOX_E2_THRESHOLD = 0.6
+
+
+def shape_class_from_exponents(e1: ArrayLike, e2: ArrayLike) -> NDArray[np.uint8]:
+    """Classify superquadrics as box-like or cylinder-like from their exponents.
+
+    ``e2 < BOX_E2_THRESHOLD`` (0.6, closer to 0.2 than to 1.0) -> ``ShapeClass.BOX``, else
+    ``ShapeClass.CYLINDER`` (a round cross-section about body z, which also covers ellipsoids and
+    other shapes without a square section: their z axis is the only distinguished one).
+
+    Args:
+        e1: (...) float, north-south exponents (unused by the rule; validated and broadcast).
+        e2: (...) float, east-west exponents.
+
+    Returns:
+        (...) uint8 :class:`ShapeClass` values (broadcast shape of ``e1`` and ``e2``).
+    """
+    e1, e2 = np.broadcast_arrays(np.asarray(e1, np.float64), np.asarray(e2, np.float64))
+    if not (np.all(np.isfinite(e1)) and np.all(np.isfinite(e2))):
+        raise ValueError("e1, e2: expected finite exponents")
+    return np.where(e2 < BOX_E2_THRESHOLD, ShapeClass.BOX, ShapeClass.CYLINDER).astype(np.uint8)
 
 
 # Superquadric exponents of the ground-truth primitives.

@@ -44,7 +44,7 @@ import numpy as np
 import torch
 from numpy.typing import ArrayLike, NDArray
 
-from sqpd_core.data.objects import ShapeClass
+from sqpd_core.data.objects import BOX_E2_THRESHOLD, ShapeClass, shape_class_from_exponents
 from sqpd_core.geometry import (
     decompose_pose,
     invert_pose,
@@ -85,11 +85,6 @@ POSE = slice(1, 10)  # position + rotation: what the augmentation perturbs on no
 SHAPE = slice(10, 15)  # half-extents + exponents
 EXPONENTS = slice(13, 15)
 
-# e2 (the east-west exponent: the cross-section about body z) separates the two classes of the
-# object library: 0.2 = square cross-section (box), 1.0 = round (cylinder). The midpoint 0.6 is
-# 0.4 away from both, so a recognised box with e2 = 0.2 +- 0.1 (or a cylinder with 1.0 +- 0.3)
-# is classified right with a wide margin. e1 is 0.2 for both classes and does not decide.
-BOX_E2_THRESHOLD = 0.6
 
 
 class FeatureFrame(StrEnum):
@@ -97,26 +92,6 @@ class FeatureFrame(StrEnum):
 
     OBJECT = "object"  # SQPD-Net: C_i^-1 (SE(2)-invariant features, equivariant model)
     WORLD = "world"  # the non-equivariant baseline: robot base frame, heights above the table
-
-
-def shape_class_from_exponents(e1: ArrayLike, e2: ArrayLike) -> NDArray[np.uint8]:
-    """Classify superquadrics as box-like or cylinder-like from their exponents.
-
-    ``e2 < BOX_E2_THRESHOLD`` (0.6, closer to 0.2 than to 1.0) -> ``ShapeClass.BOX``, else
-    ``ShapeClass.CYLINDER`` (a round cross-section about body z, which also covers ellipsoids and
-    other shapes without a square section: their z axis is the only distinguished one).
-
-    Args:
-        e1: (...) float, north-south exponents (unused by the rule; validated and broadcast).
-        e2: (...) float, east-west exponents.
-
-    Returns:
-        (...) uint8 :class:`ShapeClass` values (broadcast shape of ``e1`` and ``e2``).
-    """
-    e1, e2 = np.broadcast_arrays(np.asarray(e1, np.float64), np.asarray(e2, np.float64))
-    if not (np.all(np.isfinite(e1)) and np.all(np.isfinite(e2))):
-        raise ValueError("e1, e2: expected finite exponents")
-    return np.where(e2 < BOX_E2_THRESHOLD, ShapeClass.BOX, ShapeClass.CYLINDER).astype(np.uint8)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,8 @@ most ``max_opening`` (7 cm; the Franka Hand opens 8 cm); ``num_offsets`` contact
 the remaining axis, each with the hand also turned by pi about its approach axis, give
 ``2 num_offsets`` = 6 grasps per direction and closing axis (appendix C.3: 6 per direction, 30
 in all; here both closing axes are kept when both fit, so a small cube gets 12 top-down grasps
-and at most 60 in all). The tool tip sits ``grasp_depth``
+and at most 60 in all). Closing across a cylinder's round section keeps the one position on its
+axis (2 grasps): only there are the contacts antipodal. The tool tip sits ``grasp_depth``
 inside the top face (top-down) or the approached face (side).
 
 A candidate is valid (eq. 15) when the open gripper (``max_width``) is collision-free on its
@@ -33,6 +34,7 @@ from enum import StrEnum
 import numpy as np
 
 from sqpd_core.cell import CellGeometry
+from sqpd_core.data.objects import ShapeClass, shape_class_from_exponents
 from sqpd_core.kinematics.franka import ARM_IDS, FrankaArm, arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
 from sqpd_core.planning.gripper import CollisionConfig, Scene, sweep_collision, table_collision
@@ -111,12 +113,14 @@ def _hand_poses(approach: np.ndarray, closing: np.ndarray, tcp: np.ndarray,
     return poses
 
 
-def grasp_candidates(pose: np.ndarray, size: np.ndarray, config: GraspConfig) -> GraspCandidates:
+def grasp_candidates(pose: np.ndarray, size: np.ndarray, shape: ShapeClass,
+                     config: GraspConfig) -> GraspCandidates:
     """The rule-based candidates of the module docstring for one object.
 
     Args:
         pose: (4, 4) float64 object pose, base frame (superquadric body frame).
         size: (3,) float64 half-extents [m].
+        shape: its class; a cylinder's round section (body x, y) is closed on through its axis.
 
     Returns:
         Up to 60 candidates (none when the object is wider than ``max_opening`` every way).
@@ -140,7 +144,11 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, config: GraspConfig) ->
         """Grasps closing along each body axis of ``across`` narrow enough for the hand."""
         for closing in (a for a in across if 2 * size[a] <= config.max_opening):
             (slide,) = [a for a in across if a != closing]
-            for offset in offsets:
+            # Across a round section the contacts are antipodal only on the axis: off it the
+            # fingers meet the side obliquely and squeeze the object out (in the simulated cell
+            # a 1.5 cm offset pushed a 6 cm cylinder 2.3 cm aside and closed on nothing).
+            round_section = shape == ShapeClass.CYLINDER and {closing, slide} == {0, 1}
+            for offset in (0.0,) if round_section else offsets:
                 tcp = base + offset * size[slide] * axes[slide]
                 for turn in (1.0, -1.0):  # the hand turned by pi about its approach axis
                     approaches.append(approach)
@@ -248,8 +256,9 @@ class GraspPlanner:
     def _best_grasps(self, scene: Scene, target: int) -> list[GraspChoice | None]:
         """The body of :meth:`best_grasps`."""
         k_count = scene.poses.shape[0]
-        per_scene = [grasp_candidates(scene.poses[k, target], scene.sizes[target], self.config)
-                     for k in range(k_count)]
+        shape = ShapeClass(shape_class_from_exponents(scene.e1[target], scene.e2[target]))
+        per_scene = [grasp_candidates(scene.poses[k, target], scene.sizes[target], shape,
+                                      self.config) for k in range(k_count)]
         counts = np.array([len(c) for c in per_scene])
         choices: list[GraspChoice | None] = [None] * k_count
         if counts.sum() == 0:
