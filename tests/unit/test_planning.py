@@ -206,6 +206,19 @@ def test_grasps_across_a_cylinders_round_section_close_through_its_axis() -> Non
     assert len(cylinder) < len(box)
 
 
+def test_an_executable_grasp_also_reaches_its_approach_point(planner: GraspPlanner) -> None:
+    """At the far edge of the reach the grasp pose has IK, the executed grasp's first via
+    point 30 cm above it has not: the cost may count it, a task is not done on it."""
+    far = boxes([(0.65, 0.2)], [(0.02, 0.02, 0.02)])  # in the workspace, its far corner
+    (grasp,) = planner.best_grasps(scene_of(far), 0)
+    assert grasp is not None and grasp.kind is GraspKind.TOP
+    assert planner.best_grasps(scene_of(far), 0, executable=True) == [None]
+    task = Task(TaskKind.GRASP_CLUTTER, target=0)
+    assert not task_done(task, far.poses, scene_of(far), CELL, planner)
+    near = boxes([(0.55, 0.0)], [(0.02, 0.02, 0.02)])
+    assert task_done(task, near.poses, scene_of(near), CELL, planner)
+
+
 def test_a_4cm_box_has_a_feasible_top_grasp_by_ik(planner: GraspPlanner) -> None:
     small = boxes([(0.45, 0.05)], [(0.02, 0.02, 0.02)], yaws=[0.4])
     (choice,) = planner.best_grasps(scene_of(small), 0)

@@ -283,7 +283,8 @@ def task_done(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
         poses: (N, 4, 4) float64 observed object poses, base frame.
         scene: the observed shapes and table (its ``poses`` are not used).
         cell: the workspace.
-        planner: required for the grasping tasks.
+        planner: required for the grasping tasks (done: a grasp that can be carried out,
+            :meth:`GraspPlanner.best_grasps` with ``executable``).
     """
     if not objects_on_table(poses, scene.table_z, cell):
         return False
@@ -298,4 +299,4 @@ def task_done(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
     if planner is None:
         raise ValueError(f"task {task.kind} needs a GraspPlanner")
     observed = Scene(poses[None], scene.sizes, scene.e1, scene.e2, scene.table_z)
-    return bool(planner.terminal_cost(observed, task.target)[0] == 0.0)
+    return bool(planner.terminal_cost(observed, task.target, executable=True)[0] == 0.0)

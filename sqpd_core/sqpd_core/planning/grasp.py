@@ -241,19 +241,33 @@ class GraspPlanner:
         self.arm: FrankaArm = arm_model(config.arm_id)
         self.elapsed_s = 0.0
 
-    def best_grasps(self, scene: Scene, target: int) -> list[GraspChoice | None]:
+    def best_grasps(self, scene: Scene, target: int,
+                    executable: bool = False) -> list[GraspChoice | None]:
         """The first valid grasp of ``target`` in each of the K scenes (None where none is).
 
         Candidates are generated per scene (the target's predicted pose), collision-checked
         in one batch, then IK runs on the collision-free ones in order until one succeeds.
+        With ``executable`` the arm must also reach the executed grasp's first via point,
+        ``approach_height`` above the grasp on the vertical through the pre-grasp pose
+        (:mod:`sqpd_core.planning.trajectory`; IK from the grasp's joints): for the grasp
+        that is carried out, not for the cost of predicted scenes (one more IK per scene).
         """
         t0 = time.perf_counter()
         try:
-            return self._best_grasps(scene, target)
+            return self._best_grasps(scene, target, executable)
         finally:
             self.elapsed_s += time.perf_counter() - t0
 
-    def _best_grasps(self, scene: Scene, target: int) -> list[GraspChoice | None]:
+    def _reaches_above(self, hand: np.ndarray, q: np.ndarray) -> bool:
+        """Whether IK reaches the executed grasp's first via point above ``hand``."""
+        pre = hand[:3, 3] - self.config.approach_distance * hand[:3, 2]
+        above = hand.copy()
+        above[:3, 3] = (pre[0], pre[1], max(pre[2], hand[2, 3]
+                                            + self.config.collision.tool.approach_height))
+        return solve_hand_ik(self.arm, above, q[None], self.config.ik).success
+
+    def _best_grasps(self, scene: Scene, target: int,
+                     executable: bool) -> list[GraspChoice | None]:
         """The body of :meth:`best_grasps`."""
         k_count = scene.poses.shape[0]
         shape = ShapeClass(shape_class_from_exponents(scene.e1[target], scene.e2[target]))
@@ -272,12 +286,14 @@ class GraspPlanner:
             for c in np.flatnonzero(free[first[k]:first[k + 1]]):
                 hand = per_scene[k].hand[c]
                 result = solve_hand_ik(self.arm, hand, ik_seeds(self.arm, hand), self.config.ik)
-                if result.success:
+                if result.success and (not executable or self._reaches_above(hand, result.q)):
                     choices[k] = GraspChoice(hand, result.q, float(per_scene[k].opening[c]),
                                              GraspKind(per_scene[k].kind[c]))
                     break
         return choices
 
-    def terminal_cost(self, scene: Scene, target: int) -> np.ndarray:
-        """Eq. 14 for each of the K scenes: (K,) float64, 0 with a valid grasp, else 1."""
-        return np.array([0.0 if g is not None else 1.0 for g in self.best_grasps(scene, target)])
+    def terminal_cost(self, scene: Scene, target: int, executable: bool = False) -> np.ndarray:
+        """Eq. 14 for each of the K scenes: (K,) float64, 0 with a valid grasp, else 1
+        (``executable``: see :meth:`best_grasps`)."""
+        return np.array([0.0 if g is not None else 1.0
+                         for g in self.best_grasps(scene, target, executable)])

@@ -396,7 +396,7 @@ class MPCPlanner(Node):
         if not task_done(task, objects.poses, scene, self._cell, self._grasp_planner):
             return False
         if task.kind in GRASP_TASKS and self._execute_grasp:
-            choice = self._grasp_planner.best_grasps(scene, task.target)[0]
+            choice = self._grasp_planner.best_grasps(scene, task.target, executable=True)[0]
             assert choice is not None  # task_done just found it
             width = min(choice.opening + GRASP_CLEARANCE,
                         self._grasp_config.collision.gripper.max_width)
