@@ -278,30 +278,6 @@ def test_a_side_grasp_descends_then_approaches_along_hand_z(planner: MotionPlann
     assert np.allclose(motion.lift.tool_targets[-1], tip + (0.0, 0.0, 0.05), atol=1e-9)
 
 
-def test_a_grasp_takes_the_orientation_the_caller_accepts(planner: MotionPlanner) -> None:
-    """Of the two hand orientations (turned by pi about hand z) the shorter motion is taken,
-    unless ``admissible`` refuses it; refusing both leaves the shorter."""
-    hand = np.eye(4)
-    hand[:3, :3] = np.diag([1.0, -1.0, -1.0])
-    hand[:3, 3] = (0.45, 0.05, CELL.table_z + 0.04 + TCP)
-    shorter = planner.grasp(hand, CAPTURE, 0.10, 0.10)
-    assert isinstance(shorter, GraspMotion)
-    x_axis = planner.arm.hand_pose(shorter.reach.positions[-1])[:3, 0]
-
-    def other(m: GraspMotion) -> bool:  # only the orientation whose hand x is the other one
-        return float(planner.arm.hand_pose(m.reach.positions[-1])[:3, 0] @ x_axis) < 0.0
-
-    turned = planner.grasp(hand, CAPTURE, 0.10, 0.10, admissible=other)
-    assert isinstance(turned, GraspMotion) and other(turned)
-    final = planner.arm.hand_pose(turned.reach.positions[-1])
-    assert np.linalg.norm(final[:3, 3] - hand[:3, 3]) < 1e-3
-    assert turned.reach.duration + turned.lift.duration >= (shorter.reach.duration
-                                                            + shorter.lift.duration)
-    neither = planner.grasp(hand, CAPTURE, 0.10, 0.10, admissible=lambda m: False)
-    assert isinstance(neither, GraspMotion)
-    np.testing.assert_array_equal(neither.reach.positions, shorter.reach.positions)
-
-
 def test_invalid_grasps_are_refused(planner: MotionPlanner) -> None:
     hand = np.eye(4)
     hand[:3, 3] = (0.45, 0.0, 0.4)

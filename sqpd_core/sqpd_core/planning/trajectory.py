@@ -21,9 +21,7 @@ straight along hand z into the grasp), then - after the gripper closed, a separa
 every line. Both hand orientations that differ by pi about the tool axis are tried (the fingers
 are symmetric): a push takes the nominal one unless it has no plan (as the simulator's push
 primitive does), a grasp the one with the shorter motion (a wrist wound up near its limit
-lifts badly: in the simulator the object slips out) among those the caller accepts (the
-executor's safety envelope: the wrist camera is not symmetric, turned down it can reach below
-the table clearance where the other orientation stays clear).
+lifts badly: in the simulator the object slips out).
 
 Timing (joint_trajectory_controller semantics: cubic Hermite through positions and
 velocities, starting from the state at activation, here assumed at rest): every phase starts
@@ -41,7 +39,6 @@ frame ``<arm_id>_link0``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -367,18 +364,13 @@ class MotionPlanner:
 
     # ----------------------------------------------------------------------------- grasps
     def grasp(self, hand: np.ndarray, q_start: np.ndarray, approach_distance: float,
-              lift_height: float, admissible: Callable[[GraspMotion], bool] | None = None
-              ) -> GraspMotion | PlanFailure:
+              lift_height: float) -> GraspMotion | PlanFailure:
         """A grasp at hand pose ``hand`` (4, 4) [base frame, ``<arm_id>_hand``], from joints
         ``q_start`` (7,) [rad] at rest: approach + descend (``reach``), then ``lift``.
 
         Args:
             approach_distance: straight approach into the grasp along hand z [m], > 0.
             lift_height: straight lift in base z after closing [m], > 0.
-            admissible: where given, the shorter motion is taken among the orientations whose
-                motion it accepts (e.g. the safety envelope: the wrist camera makes the two
-                orientations differ, one can reach below the table clearance where the other
-                does not), the shorter of all only when it accepts none.
         """
         hand = np.asarray(hand, dtype=np.float64)
         error = self._grasp_input_error(hand, q_start, approach_distance, lift_height)
@@ -388,7 +380,7 @@ class MotionPlanner:
         q0 = np.asarray(q_start, dtype=np.float64).reshape(1, NUM_JOINTS)
         grasp = hand[:3, 3]
         failure: PlanFailure | None = None
-        plans: list[ArmTrajectory] = []
+        best: ArmTrajectory | None = None
         for flipped in (False, True):
             R = hand[:3, :3].copy()
             if flipped:
@@ -409,14 +401,12 @@ class MotionPlanner:
             planned = self._plan(R[None], np.concatenate(points)[None], phases, q0, None)[0]
             if isinstance(planned, PlanFailure):
                 failure = failure or planned
-            else:
-                plans.append(planned)
-        if not plans:
+            elif best is None or planned.duration < best.duration:
+                best = planned
+        if best is None:
             assert failure is not None
             return failure
-        motions = [_split(p, p.phases.index("lift")) for p in plans]
-        accepted = [m for m in motions if admissible is None or admissible(m)] or motions
-        return min(accepted, key=lambda m: m.reach.duration + m.lift.duration)
+        return _split(best, best.phases.index("lift"))
 
     def _grasp_input_error(self, hand: np.ndarray, q_start: np.ndarray,
                            approach_distance: float, lift_height: float) -> str:

@@ -387,10 +387,7 @@ class PushExecutor(Node):
 
     def _grasp_plan(self, hand: np.ndarray, approach: float, lift: float) -> GraspMotion:
         """The checked reach and lift of a grasp from the current joints."""
-        motion = self._planner.grasp(hand, self._fresh_joints(), approach, lift,
-                                     admissible=lambda m: (self._envelope.check(m.reach) is None
-                                                           and self._envelope.check(m.lift)
-                                                           is None))
+        motion = self._planner.grasp(hand, self._fresh_joints(), approach, lift)
         if isinstance(motion, PlanFailure):
             raise _GoalError("plan", f"no plan ({motion.reason}): {motion.message}")
         return GraspMotion(self._checked(motion.reach), self._checked(motion.lift))
