@@ -21,7 +21,9 @@ workspace box (``cell``; the executor's safety envelope refuses any other grasp 
 planning, :meth:`~sqpd_core.planning.safety.SafetyEnvelope.grasp_goal_error`: a top grasp of an
 object taller than about 13 cm puts the hand above it), and when the hand pose has an inverse
 kinematics solution within the arm's joint limits (:mod:`sqpd_core.kinematics.ik`). Eq. 14's
-terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise.
+terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise. A grasp to
+carry out (a task judged done, the grasp executed) must also have IK at the executed motion's
+first via point, ``approach_height`` above it (``best_grasps(..., executable=True)``).
 """
 
 from __future__ import annotations
