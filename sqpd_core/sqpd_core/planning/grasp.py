@@ -272,7 +272,7 @@ class GraspPlanner:
                      executable: bool) -> list[GraspChoice | None]:
         """The body of :meth:`best_grasps`."""
         k_count = scene.poses.shape[0]
-        shape = ShapeClass(shape_class_from_exponents(scene.e1[target], scene.e2[target]))
+        shape = ShapeClass(int(shape_class_from_exponents(scene.e1[target], scene.e2[target])))
         per_scene = [grasp_candidates(scene.poses[k, target], scene.sizes[target], shape,
                                       self.config) for k in range(k_count)]
         counts = np.array([len(c) for c in per_scene])
