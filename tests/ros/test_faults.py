@@ -215,7 +215,13 @@ def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
 
     timer = cell.client.node.create_timer(0.05, killer)
     try:
-        result, _ = cell.run(3, lambda step: None)
+        # A run can end before any trajectory (its first pushes refused by the executor's
+        # planning while perception moved the scene by > 2 cm: "execution_failed", seen once in
+        # CI): then the next scene, 3 at most.
+        for offset in (3, 33, 63):
+            result, _ = cell.run(offset, lambda step: None)
+            if "killed" in events:
+                break
         done = time.monotonic()
     finally:  # pass or fail, the next test gets the graph back (and no killer)
         cell.client.node.destroy_timer(timer)
