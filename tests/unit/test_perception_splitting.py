@@ -90,6 +90,25 @@ def test_one_box_is_not_split_and_two_pieces_are_joined() -> None:
     assert len(np.unique(joined)) == 1 and joined.min() == 1
 
 
+def test_pieces_join_when_their_union_fits_as_well_as_they_do() -> None:
+    """A large object's fit error grows past max_fit_error (here set below the 0.5 mm point
+    noise, so every fit exceeds it): its pieces still join when the union fits as well as the
+    pieces do (within 1 / gain, the split rule's ratio), two distinct boxes 1 cm apart do not."""
+    config = SplitConfig(max_fit_error=0.0003)
+    box = _box(0.42, 0.0, 0.3, (0.09, 0.06, 0.012))
+    cloud, _ = _visible_points([box], 8000, seed=3)
+    along = (cloud - box.pose[:3, 3]) @ box.pose[:3, 0]
+    keep = np.abs(along) > 0.005
+    pieces = np.where(along[keep] > 0, 2, 1).astype(np.uint32)
+    joined = join_pieces(cloud[keep], pieces, TABLE_Z, FitConfig(), config,
+                         np.random.default_rng(0))
+    assert len(np.unique(joined)) == 1
+    two = [_box(0.40, -0.035, 0.0, (0.03, 0.02, 0.02)), _box(0.40, 0.025, 0.5, (0.025, 0.02, 0.03))]
+    cloud, truth = _visible_points(two, 6000, seed=4)
+    kept = join_pieces(cloud, truth, TABLE_Z, FitConfig(), config, np.random.default_rng(0))
+    assert segmentation_score(truth, kept).count_correct
+
+
 def test_small_segments_join_their_neighbour_or_vanish() -> None:
     cloud, truth = _visible_points([_box(0.40, 0.0, 0.0, (0.03, 0.03, 0.03))], 4000, seed=2)
     labels = truth.copy()

@@ -19,7 +19,10 @@ Accepted parts are split again (up to ``max_depth``), so three touching objects 
 
 The other way round, an object partly hidden behind another can come as two pieces with the
 occluder's shadow between them. Two segments closer than ``join_gap`` (xy) are joined when one
-superquadric fits their union within ``max_fit_error`` (:func:`join_pieces`, before the split).
+superquadric fits their union within ``max_fit_error``, or no worse than 1 / ``gain`` times
+their own point-weighted error, the split's rule the other way round (:func:`join_pieces`, before
+the split): a large object's fit error grows past ``max_fit_error`` (a 19 x 15 x 2.4 cm box of
+the known set, well segmented, fits to 1.6-2.2 mm), and its pieces stayed apart.
 """
 
 from __future__ import annotations
@@ -122,7 +125,9 @@ def join_pieces(points: np.ndarray, labels: np.ndarray, table_z: float, fit: Fit
     """Labels with neighbouring segments joined where one superquadric fits their union.
 
     Segments under ``min_points`` points first join their nearest neighbour within
-    ``join_gap`` or become 0. Pairs closer than ``join_gap`` in xy are tried nearest first; a
+    ``join_gap`` or become 0. Pairs closer than ``join_gap`` in xy are tried nearest first and
+    joined when the union's fit error is at most ``max_fit_error`` or at most the pair's
+    point-weighted error / ``gain`` (a split of the union into the pair would be refused); a
     joined pair takes part in later tries as one segment. Arguments and result as for
     :func:`split_merged`.
     """
@@ -137,13 +142,19 @@ def join_pieces(points: np.ndarray, labels: np.ndarray, table_z: float, fit: Fit
             if gap <= config.join_gap:
                 pairs.append((gap, i, j))
     owner = list(range(len(segments)))  # segment -> the segment it was joined into
+    fits: dict[int, FittedSuperquadric] = {}
     for _, i, j in sorted(pairs):
         i, j = owner[i], owner[j]
         if i == j:
             continue
+        for k in (i, j):
+            if k not in fits:
+                fits[k] = fit_superquadric(points[segments[k]], table_z, fit, rng)
         union = np.concatenate([segments[i], segments[j]])
-        if fit_superquadric(points[union], table_z, fit, rng).fit_error <= config.max_fit_error:
-            segments[i] = union
+        joined = fit_superquadric(points[union], table_z, fit, rng)
+        parts = _error([fits[i], fits[j]], [len(segments[i]), len(segments[j])])
+        if joined.fit_error <= max(config.max_fit_error, parts / config.gain):
+            segments[i], fits[i] = union, joined
             owner = [i if o == j else o for o in owner]
     return _numbered([segments[k] for k in sorted(set(owner))], len(points))
 
