@@ -205,3 +205,16 @@ def test_trials_judge_the_object_the_planner_took_as_its_target() -> None:
     singulation = replace(truth, task=Task(TaskKind.SINGULATION))
     assert _planner_target(singulation, observed, true) is singulation
     assert _planner_target(truth, [], true) is truth
+
+
+def test_trial_goals_carry_the_horizon_and_bad_settings_are_refused() -> None:
+    """``sqpd task --horizon H`` reaches RunTask.horizon (0 = the task's); a negative horizon is
+    refused before anything starts."""
+    from sqpd_ros.task_trials import TrialConfig, _goal
+
+    assert _goal(TrialConfig(task="moving")).horizon == 0
+    goal = _goal(TrialConfig(task="moving", horizon=2, num_samples=300))
+    assert (goal.horizon, goal.num_samples, len(goal.goal_positions)) == (2, 300, 3)
+    assert parse_goal(goal, GoalLimits(), CELL).horizon == 2
+    with pytest.raises(ValueError, match="horizon must be >= 0"):
+        TrialConfig(task="moving", horizon=-1)

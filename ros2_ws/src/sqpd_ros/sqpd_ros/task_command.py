@@ -36,6 +36,8 @@ def register_task(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-steps", type=int, default=10, help="pushes per trial (default 10)")
     p.add_argument("--num-samples", type=int, default=100,
                    help="MPC sequences per step (default 100)")
+    p.add_argument("--horizon", type=int, default=0,
+                   help="pushes per MPC sequence (default 0: the task's, 1 or 3 for grasping)")
     p.add_argument("--object-sets", default="known,unknown",
                    help="object libraries, trial i takes set i mod their number "
                         "(default known,unknown)")
@@ -64,6 +66,7 @@ def _run_task(args: argparse.Namespace) -> int:
     config = TrialConfig(task=args.task, trials=args.trials, seed=args.seed,
                          planner=args.planner, num_objects=args.num_objects,
                          max_steps=args.max_steps, num_samples=args.num_samples,
+                         horizon=args.horizon,
                          object_sets=tuple(args.object_sets.split(",")),
                          real_time_factor=args.real_time_factor, camera_rate=args.camera_rate,
                          dynamics_threads=args.dynamics_threads, run_dir=run_dir,

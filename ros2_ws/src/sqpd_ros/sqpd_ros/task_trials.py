@@ -94,6 +94,7 @@ class TrialConfig:
     num_objects: int = 0  # 0 = DEFAULT_OBJECTS[task]
     max_steps: int = 10  # pushes per trial (appendix D.3)
     num_samples: int = 100  # MPC sequences per step (appendix D.3)
+    horizon: int = 0  # pushes per MPC sequence; 0 = the task's (appendix D.3: 1, grasping 3)
     object_sets: tuple[str, ...] = OBJECT_SETS
     real_time_factor: float = 0.0  # sim_bridge's target; 0 = as fast as the CPU allows
     camera_rate: float = 2.0  # sim_bridge's /points2 rate [Hz, sim time] (its default: 5)
@@ -110,6 +111,8 @@ class TrialConfig:
             raise ValueError(f"planner {self.planner!r} unknown; one of {', '.join(PLANNERS)}")
         if self.trials < 1 or self.max_steps < 1 or self.num_samples < 1:
             raise ValueError("trials, max_steps and num_samples must be >= 1")
+        if self.horizon < 0:
+            raise ValueError(f"horizon must be >= 0 (0 = the task's), got {self.horizon}")
         if not 0 <= self.num_objects <= 4:
             raise ValueError(f"num_objects must be in 1..4 (0 = the task's), got "
                              f"{self.num_objects}")
@@ -270,7 +273,8 @@ def _goal(config: TrialConfig) -> RunTask.Goal:
     goals = {"moving": MOVING_GOALS[:config.objects],
              "interactive_moving": (INTERACTIVE_GOAL,)}.get(config.task, ())
     return RunTask.Goal(task=config.task, goal_positions=[Point(x=x, y=y) for x, y in goals],
-                        max_steps=config.max_steps, num_samples=config.num_samples)
+                        max_steps=config.max_steps, num_samples=config.num_samples,
+                        horizon=config.horizon)
 
 
 def _done(truth: _Truth, poses: np.ndarray, cell: CellGeometry,
