@@ -38,7 +38,7 @@ from sqpd_core.planning.gripper import (
     push_hand_poses,
     sweep_collision,
 )
-from sqpd_core.planning.mpc import MPCConfig, plan_push
+from sqpd_core.planning.mpc import MPCConfig, plan_push, slender_objects
 from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates
 from sqpd_core.superquadrics import implicit_function, superquadric_mesh
 
@@ -418,6 +418,37 @@ def test_mpc_pushes_a_slender_box_high_only_where_it_does_not_tip() -> None:
             assert (high & ~along_y).any()
         else:
             assert not (high & ~along_y).any()
+
+
+def test_slender_objects_are_judged_on_their_vertical_axis() -> None:
+    """A 14 cm tall cylinder-like column (r 2.4 cm) and a 19 x 15 x 2.4 cm box standing on its
+    long edge (body z along base y) are slender; a 7 cm cube and the column lying down are not."""
+    objects = boxes([(0.35, 0.0), (0.45, 0.0), (0.40, 0.1), (0.40, -0.1)],
+                    [(0.024, 0.024, 0.07), (0.035, 0.035, 0.035), (0.024, 0.024, 0.07),
+                     (0.012, 0.075, 0.095)])
+    on_side = Rotation.from_euler("x", 90, degrees=True).as_matrix()
+    objects.poses[2, :3, :3] = on_side  # lying: body z along base -y
+    objects.poses[3, :3, :3] = on_side  # standing on edge: 15 cm tall (body y up), 2.4 cm thick
+    np.testing.assert_array_equal(slender_objects(objects, 3.0), [True, False, False, True])
+
+
+def test_mpc_does_not_knock_a_slender_object_over(sqpdnet: DynamicsModel) -> None:
+    """A cube whose goal lies beyond a 14 cm tall column right in front of it: without the
+    knock-over rule the best push drives the cube into the column (predicted to move it), with
+    it no chosen push is predicted to move the column by more than contact_motion."""
+    objects = boxes([(0.40, 0.0), (0.465, 0.0)], [(0.03, 0.03, 0.03), (0.024, 0.024, 0.07)])
+    task = Task(TaskKind.MOVING, goals=((0.52, 0.0), (0.465, 0.0)), labelled=True)
+    shapes = np.zeros(2, dtype=np.int64)
+    moved = {}
+    for ratio in (None, 3.0):
+        result = plan_push(sqpdnet, objects, shapes, task, MPCConfig(slender_ratio=ratio),
+                           np.random.default_rng(0))
+        assert result is not None and np.isfinite(result.cost)
+        moved[ratio] = np.linalg.norm(result.predicted[0, 1, :2, 3] - objects.poses[1, :2, 3])
+        knocked = ~np.isfinite(result.costs)
+        if ratio is not None:
+            assert knocked.any()
+    assert moved[None] > 0.01 >= moved[3.0]
 
 
 def test_edge_advance_counts_only_the_way_into_the_margin_band() -> None:

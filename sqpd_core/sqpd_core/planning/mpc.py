@@ -18,8 +18,14 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
 3. All K sequences of a step go through the dynamics model in one batched ``predict`` call.
 4. Costs (:mod:`sqpd_core.planning.costs`) on the predicted poses, infinite where the workspace
    constraint is broken or a push brings an object within ``edge_margin`` of the workspace
-   boundary (further, where it is that near already); the best sequence's first push is
-   returned.
+   boundary (further, where it is that near already);
+5. Knock-over rule: a planar model cannot predict tipping, and in the simulated cell slender
+   objects (tall cylinders, boxes on edge) knocked by another object fell over in most of the
+   closed-loop failures where something toppled. A sequence where a slender object (height above
+   ``slender_ratio`` times its smallest footprint half-width) that is not the pushed one is
+   predicted to move more than ``contact_motion`` is ruled out while any sequence without that
+   has a finite cost (the target of interactive moving is exempt: moving it by contact is the
+   task). The best remaining sequence's first push is returned.
 
 Actions are the object-relative rows of the PredictPush contract: (object index, yaw [rad, base
 frame], height above the table [m], standoff from the object's centre [m]).
@@ -59,8 +65,20 @@ class MPCConfig:
     #: No push may bring an object centre nearer than this to the workspace boundary [m]
     #: (costs.edge_advance; objects are 2-15 cm wide, predictions err by ~1 cm p50).
     edge_margin: float = 0.03
+    #: Objects taller than this times their smallest footprint half-width are slender [-]
+    #: (step 5 of the module docstring); None turns the knock-over rule off.
+    slender_ratio: float | None = 3.0
+    #: A slender object predicted to move more than this without being pushed is knocked [m].
+    contact_motion: float = 0.01
 
     def __post_init__(self) -> None:
+        if self.slender_ratio is not None and not (self.slender_ratio > 0
+                                                   and np.isfinite(self.slender_ratio)):
+            raise ValueError(f"slender_ratio must be None or finite and > 0, got "
+                             f"{self.slender_ratio}")
+        if not (self.contact_motion > 0 and np.isfinite(self.contact_motion)):
+            raise ValueError(f"contact_motion must be finite and > 0 [m], got "
+                             f"{self.contact_motion}")
         if self.num_sequences < 1:
             raise ValueError(f"num_sequences must be >= 1, got {self.num_sequences}")
         if self.horizon < 0:
@@ -81,7 +99,8 @@ class MPCResult:
         start: (3,) float64 its push point, base frame [m]. yaw: its direction [rad].
         predicted: (H, N, 4, 4) float64 predicted poses after each push of the best sequence.
         cost: its cost (inf when every sequence breaks the workspace constraint).
-        actions: (K, H, 4) float64 every sampled sequence. costs: (K,) float64 their costs.
+        actions: (K, H, 4) float64 every sampled sequence. costs: (K,) float64 their costs
+            (inf where ruled out, steps 4 and 5 of the module docstring).
         valid_steps: (K,) int64 pushes of each sequence that passed the collision check.
         num_candidates: first-push candidates before the collision check.
         num_rejected: of those, rejected by it.
@@ -106,6 +125,25 @@ def _start_in_workspace(start: np.ndarray, cell: CellGeometry) -> np.ndarray:
     executor's safety envelope refuses any other push goal, SafetyEnvelope.push_goal_error)."""
     bounds = np.array(cell.workspace_bounds)  # (3, 2)
     return np.all((start >= bounds[:, 0]) & (start <= bounds[:, 1]), axis=1)
+
+
+def slender_objects(objects: ObjectSet, ratio: float) -> np.ndarray:
+    """(N,) bool: objects whose height (twice the half-extent along their most vertical body
+    axis) exceeds ``ratio`` times the smallest of their two other half-extents."""
+    vertical = np.argmax(np.abs(objects.poses[:, 2, :3]), axis=1)
+    rows = np.arange(objects.num_objects)
+    height = 2.0 * objects.sizes[rows, vertical]
+    footprint = np.where(np.arange(3)[None, :] == vertical[:, None], np.inf, objects.sizes)
+    return height > ratio * footprint.min(axis=1)
+
+
+def _knocked(before: np.ndarray, after: np.ndarray, pushed: np.ndarray, fragile: np.ndarray,
+             motion: float) -> np.ndarray:
+    """(K,) bool: sequences where a ``fragile`` (N,) object other than the ``pushed`` (K,) one
+    moves more than ``motion`` [m] (xy) from poses ``before`` to ``after`` (K, N, 4, 4)."""
+    moved = np.linalg.norm(after[..., :2, 3] - before[..., :2, 3], axis=-1) > motion
+    moved[np.arange(len(pushed)), pushed] = False
+    return np.any(moved & fragile[None, :], axis=1)
 
 
 def _pushable(task: Task, n: int) -> np.ndarray:
@@ -208,6 +246,11 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
     valid = np.ones(k, dtype=bool)
     valid_steps = np.zeros(k, dtype=np.int64)
     poses = scene_shape.poses.copy()
+    fragile = np.zeros(objects.num_objects, dtype=bool)
+    if config.slender_ratio is not None:
+        fragile = slender_objects(objects, config.slender_ratio) & _pushable(
+            task, objects.num_objects)
+    knocked = np.zeros(k, dtype=bool)
     for step in range(horizon):
         rows = first if step == 0 else _later_pushes(poses, objects, shape_class, task,
                                                      config.sampler, rng)
@@ -220,6 +263,8 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
             valid &= _start_in_workspace(push.start, config.cell)
             collision_s += time.perf_counter() - t0
         nxt = model.predict(poses, objects, push)
+        knocked |= valid & _knocked(poses, nxt, rows[:, 0].astype(np.int64), fragile,
+                                    config.contact_motion)
         poses = np.where(valid[:, None, None, None], nxt, poses)
         valid_steps += valid
         actions[:, step] = rows
@@ -227,6 +272,8 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
     # A sequence cut before step t keeps its last valid state from then on.
     costs = task_cost(task, predicted, scene_shape, config.cell, planner, start=objects.poses,
                       edge_margin=config.edge_margin)
+    if np.any(~knocked & np.isfinite(costs)):
+        costs = np.where(knocked, np.inf, costs)
     best = int(np.argmin(costs))
     start = resolve_pushes(actions[best:best + 1, 0], ActionFrame.OBJECT_RELATIVE,
                            objects.poses[None], objects.table_z)
