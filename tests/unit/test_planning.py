@@ -451,6 +451,25 @@ def test_mpc_does_not_knock_a_slender_object_over(sqpdnet: DynamicsModel) -> Non
     assert moved[None] > 0.01 >= moved[3.0]
 
 
+def test_a_stuck_step_is_planned_again_with_longer_sequences(sqpdnet: DynamicsModel) -> None:
+    """Interactive moving with the target 10 cm from its goal and the only other cube 18 cm
+    beside it: no single push reaches the target, so at horizon 1 no push is predicted to bring
+    it nearer (by the stuck rule's 5 %); the stuck rule plans again with longer sequences and
+    returns one that is, never pushing the target."""
+    objects = boxes([(0.40, 0.0), (0.40, 0.18)], [(0.03, 0.03, 0.03), (0.03, 0.03, 0.03)])
+    task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.30, 0.0),), target=0)
+    shapes = np.zeros(2, dtype=np.int64)
+    current = 0.10 ** 2
+    off = plan_push(sqpdnet, objects, shapes, task, MPCConfig(stuck_horizon=0),
+                    np.random.default_rng(0))
+    on = plan_push(sqpdnet, objects, shapes, task, MPCConfig(stuck_horizon=3),
+                   np.random.default_rng(0))
+    assert off is not None and on is not None
+    assert off.predicted.shape[0] == 1 and off.cost > 0.95 * current
+    assert on.predicted.shape[0] > 1 and on.cost < 0.95 * current
+    assert np.all(on.actions[:, :, 0] == 1)
+
+
 def test_edge_advance_counts_only_the_way_into_the_margin_band() -> None:
     """Workspace x in [0.149, 0.661]: with a 3 cm margin the band starts at x = 0.631. From
     0.60 to 0.65 a centre goes 1.9 cm into it; from 0.64 (already 0.9 cm in) to 0.65, 1 cm

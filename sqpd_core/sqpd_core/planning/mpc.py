@@ -26,6 +26,13 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
    predicted to move more than ``contact_motion`` is ruled out while any sequence without that
    has a finite cost (the target of interactive moving is exempt: moving it by contact is the
    task). The best remaining sequence's first push is returned.
+6. Stuck rule (``stuck_horizon``): with horizon 1 a push often only pays off after a second one
+   (interactive moving: an object must first get behind the target). When no sequence is
+   predicted to bring the cost below the current scene's, the step is planned again with one
+   push more per sequence, up to ``stuck_horizon`` pushes, until one is (by the fraction
+   ``stuck_gain`` of the current cost); the lowest-cost plan of those rounds is returned.
+   Grasping tasks are not escalated (their horizon is 3 already, and their cost is a grasp
+   check, not a distance).
 
 Actions are the object-relative rows of the PredictPush contract: (object index, yaw [rad, base
 frame], height above the table [m], standoff from the object's centre [m]).
@@ -34,14 +41,14 @@ frame], height above the table [m], standoff from the object's centre [m]).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from sqpd_core.cell import CellGeometry
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
 from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
-from sqpd_core.planning.costs import Task, TaskKind, task_cost
+from sqpd_core.planning.costs import GRASP_TASKS, Task, TaskKind, task_cost
 from sqpd_core.planning.grasp import GraspPlanner
 from sqpd_core.planning.gripper import CollisionConfig, Scene, push_collision
 from sqpd_core.planning.push_sampler import (
@@ -70,6 +77,11 @@ class MPCConfig:
     slender_ratio: float | None = 3.0
     #: A slender object predicted to move more than this without being pushed is knocked [m].
     contact_motion: float = 0.01
+    #: Longest horizon of the stuck rule (step 6 of the module docstring); a value not above
+    #: the step's horizon turns it off [pushes].
+    stuck_horizon: int = 3
+    #: A step is stuck when its best cost is above (1 - this) times the current scene's [-].
+    stuck_gain: float = 0.05
 
     def __post_init__(self) -> None:
         if self.slender_ratio is not None and not (self.slender_ratio > 0
@@ -83,6 +95,10 @@ class MPCConfig:
             raise ValueError(f"num_sequences must be >= 1, got {self.num_sequences}")
         if self.horizon < 0:
             raise ValueError(f"horizon must be >= 0 (0 = the task's), got {self.horizon}")
+        if self.stuck_horizon < 0:
+            raise ValueError(f"stuck_horizon must be >= 0, got {self.stuck_horizon}")
+        if not 0 <= self.stuck_gain < 1:
+            raise ValueError(f"stuck_gain must lie in [0, 1), got {self.stuck_gain}")
         if not (self.edge_margin >= 0 and np.isfinite(self.edge_margin)):
             raise ValueError(f"edge_margin must be finite and >= 0 [m], got {self.edge_margin}")
         if self.sampler.push_distance != self.cell.push_distance:
@@ -104,7 +120,8 @@ class MPCResult:
         valid_steps: (K,) int64 pushes of each sequence that passed the collision check.
         num_candidates: first-push candidates before the collision check.
         num_rejected: of those, rejected by it.
-        collision_s: wall time of the step's sweep collision and workspace checks [s].
+        collision_s: wall time of the step's sweep collision and workspace checks [s], over
+            every round of the stuck rule.
     """
 
     action: np.ndarray
@@ -233,6 +250,28 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
         collision-free.
     """
     horizon = config.horizon or task.default_horizon
+    best = _plan_horizon(model, objects, shape_class, task, config, rng, planner, horizon)
+    if best is None or task.kind in GRASP_TASKS or horizon >= config.stuck_horizon:
+        return best
+    scene = Scene(objects.poses[None], objects.sizes, objects.e1, objects.e2, objects.table_z)
+    enough = (1.0 - config.stuck_gain) * float(
+        task_cost(task, objects.poses[None, None], scene, config.cell)[0])
+    collision_s = best.collision_s
+    while not best.cost < enough and horizon < config.stuck_horizon:
+        horizon += 1
+        longer = _plan_horizon(model, objects, shape_class, task, config, rng, planner, horizon)
+        if longer is None:
+            break
+        collision_s += longer.collision_s
+        if longer.cost < best.cost:
+            best = longer
+    return replace(best, collision_s=collision_s)
+
+
+def _plan_horizon(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray, task: Task,
+                  config: MPCConfig, rng: np.random.Generator, planner: GraspPlanner | None,
+                  horizon: int) -> MPCResult | None:
+    """Steps 1-5 of the module docstring with sequences of ``horizon`` pushes."""
     k = config.num_sequences
     first, num_candidates, num_rejected, collision_s = _first_pushes(
         objects, shape_class, task, config, rng, k, exhaustive=horizon == 1)

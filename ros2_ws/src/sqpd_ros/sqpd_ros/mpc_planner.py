@@ -166,6 +166,11 @@ class MPCPlanner(Node):
                         "table: 2 = 0 and 4.8 cm, as the authors' controller clamps them)",
                         bounds=(1, PushSamplerConfig.num_heights))
         self._sampler = PushSamplerConfig(num_heights=heights, tip_ratio=MPC_TIP_RATIO)
+        self._stuck_horizon = param("stuck_horizon", MPCConfig.stuck_horizon, "a step where no "
+                                    "sequence is predicted to lower the cost is planned again "
+                                    "with one push more per sequence, up to this many "
+                                    "(sqpd_core.planning.mpc step 6); at most the goal's "
+                                    "horizon = off", bounds=(0, 20))
         attempts = param("prediction_attempts", 3, "PredictPush requests sent before a run "
                          "fails with dynamics_unavailable", bounds=(1, 100))
         self._retries = param("perception_retries", 3, "observations in a row with another "
@@ -364,12 +369,13 @@ class MPCPlanner(Node):
         grasp_s = grasp.elapsed_s if grasp is not None else 0.0
         t0 = time.perf_counter()
         if self._dynamics is None:
-            model, config = self._static, MPCConfig(num_sequences=1, horizon=1,
+            model, config = self._static, MPCConfig(num_sequences=1, horizon=1, stuck_horizon=0,
                                                     sampler=self._sampler, cell=self._cell)
         else:
             model = ServiceDynamics(self._dynamics.call, objects)
             config = MPCConfig(num_sequences=spec.num_samples, horizon=spec.horizon,
-                               sampler=self._sampler, cell=self._cell)
+                               sampler=self._sampler, cell=self._cell,
+                               stuck_horizon=self._stuck_horizon)
         try:
             plan = plan_push(model, objects, shape_class, task, config, rng,
                              grasp if task.kind in GRASP_TASKS else None)
