@@ -85,6 +85,24 @@ def test_the_adapter_plans_as_the_model_itself(sqpdnet, task: Task, horizon: int
     assert adapter.elapsed_s > 0
 
 
+def test_the_adapter_serves_the_rounds_of_the_stuck_rule(sqpdnet) -> None:
+    """Interactive moving with the only other cube 18 cm beside the target: no single push
+    helps, plan_push plans the step again with longer sequences (another K), and the adapter
+    answers every round as the model itself does."""
+    poses = se2_pose(np.array([0.40, 0.40]), np.array([0.0, 0.18]), np.zeros(2))
+    sizes = np.full((2, 3), 0.03)
+    poses[:, 2, 3] = CELL.table_z + 0.03
+    scene = ObjectSet(poses, sizes, np.full(2, 0.2), np.full(2, 0.2), CELL.table_z)
+    task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.30, 0.0),), target=0)
+    shape = np.zeros(2, dtype=np.int64)
+    direct = plan_push(sqpdnet, scene, shape, task, MPCConfig(), np.random.default_rng(0))
+    adapter = ServiceDynamics(_Server(sqpdnet), scene)
+    served = plan_push(adapter, scene, shape, task, MPCConfig(), np.random.default_rng(0))
+    assert direct is not None and served is not None and served.predicted.shape[0] > 1
+    np.testing.assert_allclose(served.actions, direct.actions, atol=1e-6)
+    np.testing.assert_allclose(served.predicted, direct.predicted, atol=1e-5)
+
+
 def test_the_adapter_fails_cleanly(sqpdnet) -> None:
     scene = _scene()
     push_rows = np.array([[0.30, 0.0, CELL.table_z + 0.01, 0.0]])

@@ -38,6 +38,9 @@ reason). Then, up to ``max_steps`` pushes:
 5. feedback: the step, the chosen push and its cost, the observed objects and the predicted ones
    after the push (Superquadric.id = tracked index), the wall times of the step's parts.
 
+An unexpected exception of the loop (a defect) ends the run with ``internal_error``, the
+exception in ``message`` and its traceback in the log.
+
 A cancel is honoured between steps and while waiting (for an observation, a push: the push goal
 is canceled too) -> ``canceled``. One goal at a time: a goal while another runs -> ``busy``.
 Timeouts bound compute and transport, so they are steady-clock (wall) seconds; "fresh" is
@@ -47,6 +50,7 @@ judged on stamps, in the node clock's time.
 from __future__ import annotations
 
 import time
+import traceback
 from collections import deque
 from dataclasses import dataclass
 from functools import partial
@@ -310,6 +314,10 @@ class MPCPlanner(Node):
                 after = self._now_ns() + round(1e9 * self._timeouts["observation_delay"])
         except _RunEnded as stop:
             return self._finish(handle, stop, steps, observed)
+        except Exception as err:  # a defect: the goal still ends with a reason, never silently
+            self.get_logger().error(f"run failed:\n{traceback.format_exc()}")
+            return self._finish(handle, _RunEnded("internal_error", f"{type(err).__name__}: "
+                                                  f"{err}"), steps, observed)
 
     async def _observe(self, handle: ServerGoalHandle, after: int,
                        tracked: _Tracked | None) -> SuperquadricArray:

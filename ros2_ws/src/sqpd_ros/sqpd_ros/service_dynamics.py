@@ -15,10 +15,11 @@ rollout:
   deterministic). A sequence the core cut before step h (its pose did not advance) has a shorter
   history; sequences are grouped by history length, one request per group.
 
-A state the adapter did not produce is refused (ValueError): the adapter serves one plan_push
-call on one scene. Every failure of the service (no answer after the caller's retries, an answer
-with ``success = false``, an answer of the wrong size) raises :class:`DynamicsUnavailableError` with
-the reason.
+A call where every sequence is at the scene itself starts a new round of sequences (plan_push's
+stuck rule plans the step again with longer ones, K may differ). A state the adapter did not
+produce is refused (ValueError): the adapter serves one plan_push call on one scene. Every
+failure of the service (no answer after the caller's retries, an answer with ``success =
+false``, an answer of the wrong size) raises :class:`DynamicsUnavailableError` with the reason.
 
 No rclpy here: the service round trip is the ``call`` the node passes in.
 """
@@ -77,7 +78,9 @@ class ServiceDynamics:
     def predict(self, poses: np.ndarray, objects: ObjectSet, push: PushBatch) -> np.ndarray:
         """(K, N, 4, 4) float64 poses after ``push`` from ``poses`` (K, N, 4, 4), base frame."""
         k_count = len(poses)
-        if not self._known:
+        if not self._known or np.array_equal(poses, np.broadcast_to(self._scene.poses,
+                                                                    poses.shape)):
+            # Every sequence at the scene: a new round of sequences (the stuck rule's).
             self._known = [[(self._scene.poses, np.zeros((0, 4)))] for _ in range(k_count)]
         if len(self._known) != k_count:
             raise ValueError(f"{k_count} sequences, the adapter serves {len(self._known)}")
