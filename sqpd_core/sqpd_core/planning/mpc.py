@@ -26,13 +26,15 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
    predicted to move more than ``contact_motion`` is ruled out while any sequence without that
    has a finite cost (the target of interactive moving is exempt: moving it by contact is the
    task). The best remaining sequence's first push is returned.
-6. Stuck rule (``stuck_horizon``): with horizon 1 a push often only pays off after a second one
-   (interactive moving: an object must first get behind the target). When no sequence is
-   predicted to bring the cost below the current scene's, the step is planned again with one
-   push more per sequence, up to ``stuck_horizon`` pushes, until one is (by the fraction
-   ``stuck_gain`` of the current cost); the lowest-cost plan of those rounds is returned.
-   Grasping tasks are not escalated (their horizon is 3 already, and their cost is a grasp
-   check, not a distance).
+6. Stuck rule (``stuck_horizon``, interactive moving only): the target is never pushed, so
+   with horizon 1 a push pays off only where an object already lies behind the target; getting
+   one there takes a push that does not change the cost. When no sequence is predicted to bring
+   the cost below the current scene's (by the fraction ``stuck_gain``), the step is planned
+   again with one push more per sequence, up to ``stuck_horizon`` pushes, until one is; the
+   lowest-cost plan of those rounds is returned. In the closed loop (20 trials each) it raised
+   interactive moving from 2 to 4 successes; on moving, where every object can be pushed
+   directly and the stuck steps were ones where the hand fits nowhere useful, it gave 9
+   against 10, so the other tasks keep their horizon.
 
 Actions are the object-relative rows of the PredictPush contract: (object index, yaw [rad, base
 frame], height above the table [m], standoff from the object's centre [m]).
@@ -48,7 +50,7 @@ import numpy as np
 from sqpd_core.cell import CellGeometry
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
 from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
-from sqpd_core.planning.costs import GRASP_TASKS, Task, TaskKind, task_cost
+from sqpd_core.planning.costs import Task, TaskKind, task_cost
 from sqpd_core.planning.grasp import GraspPlanner
 from sqpd_core.planning.gripper import CollisionConfig, Scene, push_collision
 from sqpd_core.planning.push_sampler import (
@@ -77,8 +79,8 @@ class MPCConfig:
     slender_ratio: float | None = 3.0
     #: A slender object predicted to move more than this without being pushed is knocked [m].
     contact_motion: float = 0.01
-    #: Longest horizon of the stuck rule (step 6 of the module docstring); a value not above
-    #: the step's horizon turns it off [pushes].
+    #: Longest horizon of the stuck rule (step 6 of the module docstring, interactive moving);
+    #: a value not above the step's horizon turns it off [pushes].
     stuck_horizon: int = 3
     #: A step is stuck when its best cost is above (1 - this) times the current scene's [-].
     stuck_gain: float = 0.05
@@ -251,7 +253,8 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
     """
     horizon = config.horizon or task.default_horizon
     best = _plan_horizon(model, objects, shape_class, task, config, rng, planner, horizon)
-    if best is None or task.kind in GRASP_TASKS or horizon >= config.stuck_horizon:
+    if (best is None or task.kind is not TaskKind.INTERACTIVE_MOVING
+            or horizon >= config.stuck_horizon):
         return best
     scene = Scene(objects.poses[None], objects.sizes, objects.e1, objects.e2, objects.table_z)
     enough = (1.0 - config.stuck_gain) * float(

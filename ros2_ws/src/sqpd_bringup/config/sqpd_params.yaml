@@ -93,7 +93,7 @@ mpc_planner:
     server_timeout: 30.0     # longest wait for a service / action server to appear [s, wall]
     execution_timeout: 300.0  # longest wait for a push or grasp result [s, wall], 1..36000
     push_heights: 2          # push heights sampled, 0.048 m apart from the table: 2 = 0 and 4.8 cm, 1..5
-    stuck_horizon: 3         # no push predicted to lower the cost: replan with longer sequences, up to this, 0..20
+    stuck_horizon: 3         # interactive moving, no push predicted to lower the cost: longer sequences up to this, 0..20
     prediction_attempts: 3   # PredictPush requests before a run fails (dynamics_unavailable), 1..100
     perception_retries: 3    # observations in a row with another object count before a run fails
     max_execution_failures: 3  # failed pushes in a row that moved the scene before a run fails, 1..100
