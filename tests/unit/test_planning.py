@@ -459,14 +459,14 @@ def test_a_stuck_step_is_planned_again_with_longer_sequences(sqpdnet: DynamicsMo
     objects = boxes([(0.40, 0.0), (0.40, 0.18)], [(0.03, 0.03, 0.03), (0.03, 0.03, 0.03)])
     task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.30, 0.0),), target=0)
     shapes = np.zeros(2, dtype=np.int64)
-    current = 0.10 ** 2
+    enough = (1 - MPCConfig.stuck_gain) * 0.10 ** 2  # the cost now: 10 cm, squared
     off = plan_push(sqpdnet, objects, shapes, task, MPCConfig(stuck_horizon=0),
                     np.random.default_rng(0))
     on = plan_push(sqpdnet, objects, shapes, task, MPCConfig(stuck_horizon=3),
                    np.random.default_rng(0))
     assert off is not None and on is not None
-    assert off.predicted.shape[0] == 1 and off.cost > 0.95 * current
-    assert on.predicted.shape[0] > 1 and on.cost < 0.95 * current
+    assert off.predicted.shape[0] == 1 and off.cost > enough
+    assert on.predicted.shape[0] > 1 and on.cost < enough
     assert np.all(on.actions[:, :, 0] == 1)
 
 
