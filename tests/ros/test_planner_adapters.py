@@ -16,6 +16,7 @@ from sqpd_core.dynamics.interface import ObjectSet, PushBatch
 from sqpd_core.geometry import se2_pose
 from sqpd_core.planning.costs import Task, TaskKind
 from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
+from sqpd_core.planning.gripper import Scene
 from sqpd_core.planning.mpc import MPCConfig, plan_push
 from sqpd_interfaces.action import RunTask
 from sqpd_interfaces.srv import PredictPush
@@ -223,6 +224,33 @@ def test_trials_judge_the_object_the_planner_took_as_its_target() -> None:
     singulation = replace(truth, task=Task(TaskKind.SINGULATION))
     assert _planner_target(singulation, observed, true) is singulation
     assert _planner_target(truth, [], true) is truth
+
+
+def test_grasping_trials_draw_targets_that_pushes_can_free() -> None:
+    """A grasping trial's scene is kept only where its target, alone, has an executable grasp:
+    a 6 cm cylinder walled in by four 10 cm boxes is (the task does not hold yet, pushes can
+    free it); a cylinder 8.8 cm across and 16 cm tall, too wide and too tall for the 7 cm hand,
+    is not, wherever it stands. Tasks without grasps are always solvable."""
+    from sqpd_ros.task_trials import _solvable, _Truth
+
+    planner = GraspPlanner(GraspConfig())
+    poses = se2_pose(np.array([0.40, 0.455, 0.40, 0.345, 0.40]),
+                     np.array([0.0, 0.0, 0.055, 0.0, -0.055]), np.zeros(5))
+    wall_x, wall_y = (0.02, 0.03, 0.05), (0.03, 0.02, 0.05)
+    sizes = np.array([(0.03, 0.03, 0.05), wall_x, wall_y, wall_x, wall_y])
+    poses[:, 2, 3] = CELL.table_z + sizes[:, 2]
+    e1, e2 = np.full(5, 0.2), np.array([1.0, 0.2, 0.2, 0.2, 0.2])
+    truth = _Truth(sizes, e1, e2, Task(TaskKind.GRASP_CLUTTER, target=0))
+    scene = Scene(poses[None], sizes, e1, e2, CELL.table_z)
+    assert planner.terminal_cost(scene, 0, executable=True)[0] == 1.0  # blocked in the scene
+    assert _solvable(truth, poses, CELL, planner)
+    wide = sizes.copy()
+    wide[0] = (0.044, 0.044, 0.08)
+    poses[0, 2, 3] = CELL.table_z + 0.08
+    assert not _solvable(_Truth(wide, e1, e2, truth.task), poses, CELL, planner)
+    assert _solvable(_Truth(sizes, e1, e2, Task(TaskKind.SINGULATION)), poses, CELL, None)
+    with pytest.raises(ValueError, match="needs a GraspPlanner"):
+        _solvable(truth, poses, CELL, None)
 
 
 def test_trial_goals_carry_the_horizon_and_bad_settings_are_refused() -> None:

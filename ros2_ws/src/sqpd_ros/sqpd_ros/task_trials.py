@@ -9,8 +9,9 @@ the terminal shows a progress bar over the trials and the summary.
 
 Each trial: ``/sim/reset_scene`` drops a seeded scene (trial i uses object set
 ``object_sets[i % len]``: the paper's two object sets per task are not given in numbers, so the
-two libraries of appendix D.1 stand in; seed ``seed + i``, then ``+ 1000 k`` where the drop fails
-or the task already holds in the dropped scene), then a RunTask goal runs closed-loop. The trial
+two libraries of appendix D.1 stand in; seed ``seed + i``, then ``+ 1000 k`` where the drop fails,
+the task already holds in the dropped scene or, grasping, the target could not be grasped even
+with its neighbours gone: :func:`_solvable`), then a RunTask goal runs closed-loop. The trial
 is judged on ``/sim/object_poses`` after the run (never on the recognised state), with the
 paper's criteria (:func:`sqpd_core.planning.costs.task_done` on the true shapes and poses):
 
@@ -74,8 +75,9 @@ INTERACTIVE_GOAL = (0.3, 0.0)
 #: Objects per scene by task (the paper's sets are not given in numbers).
 DEFAULT_OBJECTS = {"moving": 3, "singulation": 3, "interactive_moving": 3,
                    "grasping_clutter": 4, "grasping_large": 3}
-#: Scene draws per trial before it is given up.
-MAX_DRAWS = 20
+#: Scene draws per trial before it is given up (a grasping trial's target must be graspable
+#: alone but not in the scene: grasping_large, seed 0, took 1 to 134 draws of 3 objects).
+MAX_DRAWS = 200
 #: Seed offset between the draws of one trial.
 DRAW_SEED_STEP = 1000
 #: Wall-time metrics of the feedback [ms].
@@ -298,10 +300,31 @@ def _reset(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
         a = superquadric_arrays(response.objects)
         truth = _Truth(a["sizes"], a["e1"], a["e2"], _true_task(config, a["sizes"], a["e2"]))
         poses = pose_from_pos_quat(a["positions"], a["quaternions"])
-        if not _done(truth, poses, cell, grasp):
+        if not _done(truth, poses, cell, grasp) and _solvable(truth, poses, cell, grasp):
             return seed, object_set, truth, poses
     raise RuntimeError(f"trial {trial}: no scene in {MAX_DRAWS} draws where the task does not "
-                       "hold already")
+                       "hold already and can be achieved")
+
+
+def _solvable(truth: _Truth, poses: np.ndarray, cell: CellGeometry,
+              grasp: GraspPlanner | None) -> bool:
+    """Whether pushes can achieve the task in the dropped scene (poses (N, 4, 4)).
+
+    A grasping task's target must have a valid, executable grasp where it lies with the other
+    objects taken away, so that pushing its neighbours aside can free one. Without the rule most
+    draws of the libraries' objects give a target no 7 cm gripper can hold in any pose (the
+    largest of 3 objects is mostly a 7.2-8.8 cm cylinder); the paper's large object, a flat box
+    pushed over the table edge and grasped there, needs fingers below the table top, which the
+    executor's safety envelope and the grasp check's table model rule out. Other tasks: True.
+    """
+    if truth.task.kind not in GRASP_TASKS:
+        return True
+    if grasp is None:
+        raise ValueError(f"task {truth.task.kind} needs a GraspPlanner")
+    t = truth.task.target
+    alone = Scene(poses[None, t:t + 1], truth.sizes[t:t + 1], truth.e1[t:t + 1],
+                  truth.e2[t:t + 1], cell.table_z)
+    return bool(grasp.terminal_cost(alone, 0, executable=True)[0] == 0.0)
 
 
 def _matched_error_cm(a: np.ndarray, b: np.ndarray) -> float | None:
