@@ -197,6 +197,38 @@ def test_association_keeps_identities_through_a_push() -> None:
         associate(np.zeros((3, 2)), np.zeros((4, 2)))
 
 
+def test_a_task_with_a_target_follows_it_through_a_changed_object_count() -> None:
+    """Grasping tracks objects A, B (the target, a 6 cm cylinder) and C. Segmentation then splits
+    C in two: the run goes on with the target found by position and size, the other objects in
+    observed order; a B merged with C (too large) or 6 cm off where it was expected is not
+    taken, and a task that needs every identity (moving with target_ids) waits. With the count
+    back, the Hungarian association keeps the target's index."""
+    from sqpd_ros.mpc_planner import _Tracked
+
+    xy = np.array([[0.35, 0.0], [0.45, 0.02], [0.45, -0.12]])
+    sizes = np.array([[0.03, 0.04, 0.03], [0.03, 0.03, 0.05], [0.05, 0.02, 0.04]])
+    tracked = _Tracked(Task(TaskKind.GRASP_CLUTTER, target=1), 3, xy.copy(), sizes[1], 1)
+    split_xy = np.array([[0.45, -0.09], [0.351, 0.004], [0.45, -0.15], [0.457, 0.018]])
+    split_sizes = np.array([[0.05, 0.02, 0.02], sizes[0], [0.05, 0.02, 0.02],
+                            [0.031, 0.029, 0.052]])  # B recognised a few mm off
+    order, target = tracked.match(split_xy, split_sizes)
+    assert order.tolist() == [0, 1, 2, 3] and target == 3
+    tracked.reference_xy, tracked.target = split_xy, target
+    assert tracked.step_task.target == 3 and tracked.task.target == 1
+    merged = np.array([[0.35, 0.0], [0.45, -0.05]]), np.array([sizes[0], [0.05, 0.03, 0.09]])
+    assert tracked.match(*merged) is None  # B merged with C: sizes off by 4 cm
+    far = np.array([[0.35, 0.0], [0.457, 0.078], [0.45, -0.12]])  # B 6 cm off, C whole again
+    assert tracked.match(far, np.array([sizes[0], split_sizes[3], sizes[2]])) is None
+    order, target = tracked.match(xy[[2, 1, 0, 2]] + [[0, 0.03], [0, 0], [0, 0], [0, -0.03]],
+                                  split_sizes[[0, 3, 1, 2]])  # the same 4, in another order
+    assert order.tolist() == [0, 2, 3, 1] and target == 3  # tracked 3 (B) is observed 1
+    labelled = _Tracked(Task(TaskKind.MOVING, goals=((0.4, 0.0),) * 3, labelled=True), 3, xy,
+                        sizes[0], 0)
+    assert labelled.match(split_xy, split_sizes) is None
+    singulation = _Tracked(Task(TaskKind.SINGULATION), 3, xy, sizes[0], 0)
+    assert singulation.match(split_xy, split_sizes)[0].tolist() == [0, 1, 2, 3]
+
+
 def test_trials_judge_the_object_the_planner_took_as_its_target() -> None:
     """Grasping in clutter, two true cylinders (e2 = 1 both: the shape rule picks the first, true
     index 0). Recognition lists the objects in another order and sees the second cylinder (true

@@ -8,11 +8,13 @@ reason). Then, up to ``max_steps`` pushes:
 1. wait for a fresh ``/sqpd/objects``: stamped after the goal started, or ``observation_delay``
    after the last push ended (node clock: sim time under ``use_sim_time``); none within
    ``perception_timeout`` -> ``perception_timeout``. Objects are put in tracked order
-   (:mod:`sqpd_ros.task_goal`); an observation with another object count than the first is
-   skipped, more than ``perception_retries`` in a row -> ``object_count_changed``, except in
-   the tasks that need no identities (singulation, moving without target_ids), which plan on it
-   as it is (objects pushed together and seen as one may come apart again) but never count it
-   as done; an object centre outside the workspace -> ``object_left_workspace``;
+   (:mod:`sqpd_ros.task_goal`); an observation with another object count than the last used
+   one is skipped, more than ``perception_retries`` in a row -> ``object_count_changed``,
+   except in the tasks that need no identities (singulation, moving without target_ids), which
+   plan on it as it is (objects pushed together and seen as one may come apart again) but never
+   count it as done, and in those that need the target's only (grasping, interactive moving),
+   which plan on it where :func:`~sqpd_ros.task_goal.find_target` finds the target in it; an
+   object centre outside the workspace -> ``object_left_workspace``;
 2. ``task_done`` on the observed state -> ``done`` (grasping: then the grasp of
    :class:`~sqpd_core.planning.grasp.GraspPlanner` is executed on ``/sqpd/execute_grasp``,
    ``grasp_failed`` if it fails); after ``max_steps`` pushes -> ``max_steps`` (a failure);
@@ -52,7 +54,7 @@ from __future__ import annotations
 import time
 import traceback
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
@@ -84,7 +86,15 @@ from sqpd_ros.conversions import pose_msg, superquadric_arrays
 from sqpd_ros.refusal_log import RefusalLog
 from sqpd_ros.runner import ParameterError, declare, run_node
 from sqpd_ros.service_dynamics import DynamicsUnavailableError, ServiceDynamics, scene_messages
-from sqpd_ros.task_goal import GoalError, GoalLimits, GoalSpec, associate, build_task, parse_goal
+from sqpd_ros.task_goal import (
+    GoalError,
+    GoalLimits,
+    GoalSpec,
+    associate,
+    build_task,
+    find_target,
+    parse_goal,
+)
 
 PLANNERS = ("model", "random")
 #: /sqpd/objects: reliable, as recognition publishes; a few kept, the planner picks by stamp.
@@ -120,11 +130,15 @@ class _RunEnded(Exception):  # noqa: N818 (control flow, not an error)
 
 @dataclass
 class _Tracked:
-    """The run's state between steps: the task, the expected object count and positions."""
+    """The run's state between steps: the task, the first observation's object count, where
+    the objects of the last used observation are expected and which of them is the target."""
 
-    task: Task
+    task: Task  # its target indexes the first observation's tracked order
     count: int  # objects in the first observation
-    reference_xy: np.ndarray  # (N, 2) float64 where the tracked objects are expected [m]
+    reference_xy: np.ndarray  # (M, 2) float64 where the last used observation's objects are
+    #                           expected [m], base frame, in its tracked order
+    target_size: np.ndarray  # (3,) float64 the target's half-extents, first observation [m]
+    target: int  # the target's index in reference_xy
 
     @property
     def identity_free(self) -> bool:
@@ -133,6 +147,31 @@ class _Tracked:
         object count too (two objects pushed together that segmentation sees as one)."""
         return (self.task.kind is TaskKind.SINGULATION
                 or (self.task.kind is TaskKind.MOVING and not self.task.labelled))
+
+    @property
+    def target_only(self) -> bool:
+        """Whether the task needs the target's identity only (grasping, interactive moving):
+        such a run plans on an observation with another object count where the target is found
+        in it (:func:`~sqpd_ros.task_goal.find_target`)."""
+        return self.task.kind in GRASP_TASKS or self.task.kind is TaskKind.INTERACTIVE_MOVING
+
+    @property
+    def step_task(self) -> Task:
+        """The task on the last used observation (its target index in that order)."""
+        return replace(self.task, target=self.target) if self.target_only else self.task
+
+    def match(self, xy: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, int] | None:
+        """``(order, target)`` of an observation with centres ``xy`` (M, 2) [m] and
+        half-extents ``sizes`` (M, 3) [m]: the observed objects in tracked order and the target's
+        index in it; None where the observation cannot be used (see the module docstring)."""
+        if len(xy) == len(self.reference_xy):
+            return associate(xy, self.reference_xy), self.target
+        if self.identity_free:
+            return np.arange(len(xy)), self.target
+        if self.target_only:
+            found = find_target(xy, sizes, self.reference_xy[self.target], self.target_size)
+            return None if found is None else (np.arange(len(xy)), found)
+        return None
 
 
 class MPCPlanner(Node):
@@ -293,14 +332,14 @@ class MPCPlanner(Node):
                 if failures >= self._max_failures:
                     raise _RunEnded("execution_failed", f"{failures} failed pushes in a row, "
                                     f"the last: {message}")
-                if (objects.num_objects == tracked.count
-                        and await self._done(handle, tracked.task, objects)):
+                if ((objects.num_objects == tracked.count or tracked.target_only)
+                        and await self._done(handle, tracked.step_task, objects)):
                     return self._finish(handle, None, steps, observed)
                 if steps >= spec.max_steps:
                     raise _RunEnded("max_steps", f"not done after {steps} pushes")
                 push = failed.next() if refused else None
                 if push is None:  # a new MPC step (also when a step's candidates ran out)
-                    plan = self._plan(spec, tracked.task, objects, rng, times)
+                    plan = self._plan(spec, tracked.step_task, objects, rng, times)
                     push = _Candidate(plan, 0, objects, self._cell.table_z)
                 if push.predicted is not None:
                     tracked.reference_xy = push.predicted[:, :2, 3].copy()
@@ -321,7 +360,8 @@ class MPCPlanner(Node):
 
     async def _observe(self, handle: ServerGoalHandle, after: int,
                        tracked: _Tracked | None) -> SuperquadricArray:
-        """The first /sqpd/objects stamped after ``after`` [ns] with the tracked object count."""
+        """The first /sqpd/objects stamped after ``after`` [ns] that can be put in tracked
+        order (:meth:`_Tracked.match`)."""
         timeout = self._timeouts["perception_timeout"]
         for _ in range(self._retries + 1):
             if not await self._until(handle, partial(self._has_fresh, after), timeout):
@@ -330,13 +370,17 @@ class MPCPlanner(Node):
             msg = self._fresh(after)
             if not msg.objects:
                 raise _RunEnded("no_objects", "recognition sees no objects")
-            if tracked is None or tracked.identity_free or len(msg.objects) == tracked.count:
+            if tracked is None:
                 return msg
-            count = tracked.count
+            a = superquadric_arrays(msg.objects)
+            if tracked.match(a["positions"][:, :2], a["sizes"]) is not None:
+                return msg
+            count = len(tracked.reference_xy)
             after = _stamp_ns(msg)
         raise _RunEnded("object_count_changed", f"{len(msg.objects)} objects observed "
-                        f"{self._retries + 1} times in a row, {count} at the start (an object "
-                        "fell off, or segmentation merged or split objects)")
+                        f"{self._retries + 1} times in a row, {count} in the last used "
+                        "observation (an object fell off, or segmentation merged or split "
+                        "objects; a task with a target: the target was not found either)")
 
     def _fresh(self, after: int) -> SuperquadricArray:
         """The first kept /sqpd/objects stamped after ``after`` [ns] (see :meth:`_has_fresh`)."""
@@ -355,11 +399,13 @@ class MPCPlanner(Node):
                 task, order = build_task(spec, a["ids"], a["sizes"], a["e2"])
             except GoalError as err:
                 raise _RunEnded("invalid_goal", str(err)) from None
-            tracked = _Tracked(task, len(order), a["positions"][order, :2])
-        elif len(a["ids"]) != len(tracked.reference_xy):  # identity-free: as it is
-            order = np.arange(len(a["ids"]))
+            tracked = _Tracked(task, len(order), a["positions"][order, :2],
+                               a["sizes"][order][task.target], task.target)
         else:
-            order = associate(a["positions"][:, :2], tracked.reference_xy)
+            matched = tracked.match(a["positions"][:, :2], a["sizes"])
+            if matched is None:  # _observe returns only observations that match
+                raise ValueError("an observation that cannot be put in tracked order")
+            order, tracked.target = matched
         poses = pose_from_pos_quat(a["positions"][order], a["quaternions"][order])
         objects = ObjectSet(poses, a["sizes"][order], a["e1"][order], a["e2"][order],
                             self._cell.table_z)

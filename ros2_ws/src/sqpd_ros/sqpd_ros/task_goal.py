@@ -12,8 +12,14 @@ first observation of a goal (moving with ``target_ids``: the targets first, in g
 order by the Hungarian assignment (minimum summed squared xy distance) between its objects and
 where the previous step's prediction put the tracked objects (the chosen push's predicted
 poses; the observed ones for a planner without a model). An observation with another number of
-objects than the first cannot be put in tracked order (an object fell off, or segmentation
-merged or split objects); the planner waits for the next one.
+objects than the last one cannot be put in tracked order (an object fell off, or segmentation
+merged or split objects). The tasks with one target and no other identities (grasping,
+interactive moving) then only need the target: :func:`find_target` takes the observed object
+nearest to where the target is expected, within ``TARGET_GATE_XY`` of it and with every sorted
+half-extent within ``TARGET_GATE_SIZE`` of the target's at the start (a target merged with a
+neighbour, or split, is not taken), and the other objects keep their observed order. Where no
+object passes, or the task needs every identity (moving with target_ids), the planner waits
+for the next observation.
 """
 
 from __future__ import annotations
@@ -27,6 +33,14 @@ from sqpd_core.cell import CellGeometry
 from sqpd_core.planning.costs import Task, TaskKind, goal_assignment
 from sqpd_interfaces.action import RunTask
 from sqpd_ros.task_command import TASKS
+
+#: Farthest an observed object may lie from where the target is expected and still be it [m]
+#: (the predicted target position; SQPD-Net's position error is about 1 cm p50 on pushed
+#: objects, the recognised centre's about 1 cm).
+TARGET_GATE_XY = 0.05
+#: Largest change of any sorted half-extent of the recognised target from its first
+#: observation [m] (recognised sizes vary by a few mm from cloud to cloud).
+TARGET_GATE_SIZE = 0.015
 
 #: RunTask.task names (their owner is task_command.TASKS) -> the core's task kinds.
 TASK_KINDS = dict(zip(TASKS, (TaskKind.MOVING, TaskKind.SINGULATION, TaskKind.GRASP_CLUTTER,
@@ -202,3 +216,22 @@ def associate(observed_xy: np.ndarray, reference_xy: np.ndarray) -> np.ndarray:
     order = np.empty(len(tracked), dtype=np.int64)
     order[tracked] = observed
     return order
+
+
+def find_target(observed_xy: np.ndarray, observed_sizes: np.ndarray, expected_xy: np.ndarray,
+                target_size: np.ndarray) -> int | None:
+    """The observed object that is the target, for an observation with another object count
+    (see the module docstring), or None where no object passes the gates.
+
+    Args:
+        observed_xy: (M, 2) float64 centres of the new observation [m], base frame.
+        observed_sizes: (M, 3) float64 their half-extents [m].
+        expected_xy: (2,) float64 where the target is expected [m], base frame.
+        target_size: (3,) float64 the target's half-extents at the start [m].
+    """
+    distance = np.linalg.norm(observed_xy - expected_xy, axis=-1)
+    size_change = np.abs(np.sort(observed_sizes, axis=-1) - np.sort(target_size)).max(axis=-1)
+    candidates = np.flatnonzero((distance <= TARGET_GATE_XY) & (size_change <= TARGET_GATE_SIZE))
+    if len(candidates) == 0:
+        return None
+    return int(candidates[np.argmin(distance[candidates])])
