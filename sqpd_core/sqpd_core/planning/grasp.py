@@ -235,7 +235,7 @@ class GraspPlanner:
     Not thread-safe (owns the pinocchio model).
 
     Attributes:
-        elapsed_s: wall time spent in :meth:`best_grasps` so far [s].
+        elapsed_s: wall time spent in :meth:`best_grasps` and :meth:`valid_grasps` so far [s].
     """
 
     def __init__(self, config: GraspConfig) -> None:
@@ -254,9 +254,26 @@ class GraspPlanner:
         (:mod:`sqpd_core.planning.trajectory`; IK from the grasp's joints): for the grasp
         that is carried out, not for the cost of predicted scenes (one more IK per scene).
         """
+        return [c[0] if c else None for c in self._valid(scene, target, executable, 1)]
+
+    def valid_grasps(self, scene: Scene, target: int, executable: bool = False,
+                     limit: int = 3) -> list[GraspChoice]:
+        """Up to ``limit`` valid grasps of ``target`` in a single scene (K = 1), in candidate
+        order, each at another tool-tip position or approach (the executor plans both turns of
+        a hand about its approach axis and runs the shorter, so a candidate and its turned twin
+        are one grasp to it). What :meth:`best_grasps` returns first comes first."""
+        if scene.poses.shape[0] != 1:
+            raise ValueError(f"valid_grasps takes one scene, got {scene.poses.shape[0]}")
+        if limit < 1:
+            raise ValueError(f"limit must be >= 1, got {limit}")
+        return self._valid(scene, target, executable, limit)[0]
+
+    def _valid(self, scene: Scene, target: int, executable: bool,
+               limit: int) -> list[list[GraspChoice]]:
+        """Per scene, up to ``limit`` valid grasps (distinct tool tip or approach), timed."""
         t0 = time.perf_counter()
         try:
-            return self._best_grasps(scene, target, executable)
+            return self._valid_grasps(scene, target, executable, limit)
         finally:
             self.elapsed_s += time.perf_counter() - t0
 
@@ -268,15 +285,15 @@ class GraspPlanner:
                                             + self.config.collision.tool.approach_height))
         return solve_hand_ik(self.arm, above, q[None], self.config.ik).success
 
-    def _best_grasps(self, scene: Scene, target: int,
-                     executable: bool) -> list[GraspChoice | None]:
-        """The body of :meth:`best_grasps`."""
+    def _valid_grasps(self, scene: Scene, target: int, executable: bool,
+                      limit: int) -> list[list[GraspChoice]]:
+        """The body of :meth:`_valid`."""
         k_count = scene.poses.shape[0]
         shape = ShapeClass(int(shape_class_from_exponents(scene.e1[target], scene.e2[target])))
         per_scene = [grasp_candidates(scene.poses[k, target], scene.sizes[target], shape,
                                       self.config) for k in range(k_count)]
         counts = np.array([len(c) for c in per_scene])
-        choices: list[GraspChoice | None] = [None] * k_count
+        choices: list[list[GraspChoice]] = [[] for _ in range(k_count)]
         if counts.sum() == 0:
             return choices
         owner = np.repeat(np.arange(k_count), counts)
@@ -285,13 +302,19 @@ class GraspPlanner:
         free = ~grasp_collision(stacked, hands, self.config)
         first = np.concatenate([[0], np.cumsum(counts)])
         for k in range(k_count):
+            taken: list[np.ndarray] = []  # (tool tip, approach) of the grasps chosen so far
             for c in np.flatnonzero(free[first[k]:first[k + 1]]):
-                hand = per_scene[k].hand[c]
+                hand, tcp = per_scene[k].hand[c], per_scene[k].tcp[c]
+                key = np.concatenate([tcp, hand[:3, 2]])
+                if any(np.allclose(key, t, atol=1e-9) for t in taken):
+                    continue  # the turned twin of a chosen grasp
                 result = solve_hand_ik(self.arm, hand, ik_seeds(self.arm, hand), self.config.ik)
                 if result.success and (not executable or self._reaches_above(hand, result.q)):
-                    choices[k] = GraspChoice(hand, result.q, float(per_scene[k].opening[c]),
-                                             GraspKind(per_scene[k].kind[c]))
-                    break
+                    choices[k].append(GraspChoice(hand, result.q, float(per_scene[k].opening[c]),
+                                                  GraspKind(per_scene[k].kind[c])))
+                    taken.append(key)
+                    if len(choices[k]) == limit:
+                        break
         return choices
 
     def terminal_cost(self, scene: Scene, target: int, executable: bool = False) -> np.ndarray:

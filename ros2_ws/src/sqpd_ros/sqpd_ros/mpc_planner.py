@@ -16,8 +16,11 @@ reason). Then, up to ``max_steps`` pushes:
    which plan on it where :func:`~sqpd_ros.task_goal.find_target` finds the target in it; an
    object centre outside the workspace -> ``object_left_workspace``;
 2. ``task_done`` on the observed state -> ``done`` (grasping: then the grasp of
-   :class:`~sqpd_core.planning.grasp.GraspPlanner` is executed on ``/sqpd/execute_grasp``,
-   ``grasp_failed`` if it fails); after ``max_steps`` pushes -> ``max_steps`` (a failure);
+   :class:`~sqpd_core.planning.grasp.GraspPlanner` is executed on ``/sqpd/execute_grasp``;
+   where it fails and a fresh observation shows nothing moved, e.g. the executor refused it
+   (no IK along the descent, the safety envelope), the next valid grasp at another position is
+   tried, up to ``grasp_attempts`` in all, then ``grasp_failed``); after ``max_steps`` pushes
+   -> ``max_steps`` (a failure);
 3. one MPC step, :func:`sqpd_core.planning.mpc.plan_push`. ``planner: model`` predicts with the
    dynamics service through :class:`~sqpd_ros.service_dynamics.ServiceDynamics` (all K
    candidates of a horizon-1 step in one PredictPush request; ``dynamics_unavailable`` when it
@@ -74,7 +77,7 @@ from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
 from sqpd_core.geometry import pose_from_pos_quat, pose_to_pos_quat
 from sqpd_core.kinematics import ARM_IDS, arm_model
 from sqpd_core.planning.costs import GRASP_TASKS, Task, TaskKind, objects_on_table, task_done
-from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
+from sqpd_core.planning.grasp import GraspChoice, GraspConfig, GraspPlanner
 from sqpd_core.planning.gripper import Scene
 from sqpd_core.planning.mpc import MPCConfig, MPCResult, plan_push
 from sqpd_core.planning.push_sampler import MPC_TIP_RATIO, PushSamplerConfig
@@ -228,6 +231,9 @@ class MPCPlanner(Node):
                                     "the run, the paper's criterion)")
         self._grasp_force = param("grasp_force", 20.0, "grasp force of /sqpd/execute_grasp [N]",
                                   bounds=(0.1, 140.0))
+        self._grasp_attempts = param("grasp_attempts", 3, "valid grasps tried in turn where a "
+                                     "failed one moved nothing (e.g. refused by the executor)",
+                                     bounds=(1, 20))
         self._frame = arm_model(arm_id).base_frame
         self._grasp_config = GraspConfig(arm_id=arm_id, cell=self._cell)
         self._grasp_planner: GraspPlanner | None = None
@@ -456,18 +462,42 @@ class MPCPlanner(Node):
         if not task_done(task, objects.poses, scene, self._cell, self._grasp_planner):
             return False
         if task.kind in GRASP_TASKS and self._execute_grasp:
-            choice = self._grasp_planner.best_grasps(scene, task.target, executable=True)[0]
-            assert choice is not None  # task_done just found it
-            width = min(choice.opening + GRASP_CLEARANCE,
-                        self._grasp_config.collision.gripper.max_width)
-            position, quaternion = pose_to_pos_quat(choice.hand)
-            goal = ExecuteGrasp.Goal(hand=pose_msg(position, quaternion), width=width,
-                                     force=self._grasp_force,
-                                     approach_distance=self._grasp_config.approach_distance)
-            ok, message = await self._action(handle, self._grasp, goal, "/sqpd/execute_grasp")
-            if not ok:
-                raise _RunEnded("grasp_failed", message)
+            assert self._grasp_planner is not None  # task_done just used it
+            choices = self._grasp_planner.valid_grasps(scene, task.target, executable=True,
+                                                       limit=self._grasp_attempts)
+            for attempt, choice in enumerate(choices, start=1):
+                ok, message = await self._action(handle, self._grasp, self._grasp_goal(choice),
+                                                 "/sqpd/execute_grasp")
+                if ok:
+                    return True
+                if attempt == len(choices) or not await self._unmoved(handle, objects):
+                    raise _RunEnded("grasp_failed", f"grasp {attempt} of {len(choices)}: "
+                                    f"{message}")
         return True
+
+    def _grasp_goal(self, choice: GraspChoice) -> ExecuteGrasp.Goal:
+        width = min(choice.opening + GRASP_CLEARANCE,
+                    self._grasp_config.collision.gripper.max_width)
+        position, quaternion = pose_to_pos_quat(choice.hand)
+        return ExecuteGrasp.Goal(hand=pose_msg(position, quaternion), width=width,
+                                 force=self._grasp_force,
+                                 approach_distance=self._grasp_config.approach_distance)
+
+    async def _unmoved(self, handle: ServerGoalHandle, objects: ObjectSet) -> bool:
+        """Whether the first observation ``observation_delay`` from now has the objects of
+        ``objects`` where they were (same count, Hungarian-matched centres within
+        UNCHANGED_TOLERANCE)."""
+        after = self._now_ns() + round(1e9 * self._timeouts["observation_delay"])
+        timeout = self._timeouts["perception_timeout"]
+        if not await self._until(handle, partial(self._has_fresh, after), timeout):
+            raise _RunEnded("perception_timeout", f"no /sqpd/objects stamped after "
+                            f"{after / 1e9:.3f} s within {timeout} s")
+        xy = superquadric_arrays(self._fresh(after).objects)["positions"][:, :2]
+        if len(xy) != objects.num_objects:
+            return False
+        before = objects.poses[:, :2, 3]
+        moved = np.linalg.norm(xy[associate(xy, before)] - before, axis=-1)
+        return bool(moved.max() < UNCHANGED_TOLERANCE)
 
     async def _execute_push(self, handle: ServerGoalHandle, push: _Candidate,
                             times: dict[str, float]) -> tuple[bool, str]:
