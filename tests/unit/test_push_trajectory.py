@@ -249,6 +249,7 @@ def test_a_top_grasp_reaches_descends_and_lifts(planner: MotionPlanner) -> None:
     assert np.array_equal(lift.start, reach.positions[-1])
     final = planner.arm.hand_pose(reach.positions[-1])
     assert np.linalg.norm(final[:3, 3] - hand[:3, 3]) < 1e-3
+    assert np.allclose(final[:3, :3], hand[:3, :3], atol=0.02)  # the given turn, not the other
     top = planner.arm.hand_pose(lift.positions[-1])
     assert np.allclose(top[:3, 3], hand[:3, 3] + (0.0, 0.0, 0.10), atol=1e-3)
     # The approach ends 0.30 m above the grasp, straight above it (a top grasp).
@@ -276,6 +277,8 @@ def test_a_side_grasp_descends_then_approaches_along_hand_z(planner: MotionPlann
     assert np.ptp(horizontal[:, [0, 2]], axis=0).max() < 1e-9 and len(horizontal) >= 5
     assert np.allclose(tips[-1], tip, atol=1e-9)
     assert np.allclose(motion.lift.tool_targets[-1], tip + (0.0, 0.0, 0.05), atol=1e-9)
+    final = planner.arm.hand_pose(motion.reach.positions[-1])
+    assert np.allclose(final[:3, :3], hand[:3, :3], atol=0.02)  # the given turn, not the other
 
 
 def test_invalid_grasps_are_refused(planner: MotionPlanner) -> None:

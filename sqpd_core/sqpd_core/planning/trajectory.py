@@ -18,10 +18,12 @@ move to ``approach_height`` above the grasp, on the vertical through the pre-gra
 ``approach_distance`` back along hand z), ``descend`` (straight down to the pre-grasp pose, then
 straight along hand z into the grasp), then - after the gripper closed, a separate step - ``lift``
 (straight up by ``lift_height``), a second trajectory. The hand keeps the target orientation on
-every line. Both hand orientations that differ by pi about the tool axis are tried (the fingers
-are symmetric): a push takes the nominal one unless it has no plan (as the simulator's push
-primitive does), a grasp the one with the shorter motion (a wrist wound up near its limit
-lifts badly: in the simulator the object slips out).
+every line. A push tries both hand orientations that differ by pi about the tool axis (the
+fingers are symmetric) and takes the nominal one unless it has no plan (as the simulator's push
+primitive does). A grasp keeps the hand pose it is given: the grasp planner checked that pose,
+wrist camera included, against the objects and the table (:mod:`sqpd_core.planning.grasp`; its
+candidates hold both turns), and the other turn puts the camera elsewhere (taking the shorter
+of the two motions let the executor's envelope refuse descents the check had passed).
 
 Timing (joint_trajectory_controller semantics: cubic Hermite through positions and
 velocities, starting from the state at activation, here assumed at rest): every phase starts
@@ -378,35 +380,24 @@ class MotionPlanner:
             return PlanFailure("invalid_input", error)
         cfg = self.config
         q0 = np.asarray(q_start, dtype=np.float64).reshape(1, NUM_JOINTS)
-        grasp = hand[:3, 3]
-        failure: PlanFailure | None = None
-        best: ArmTrajectory | None = None
-        for flipped in (False, True):
-            R = hand[:3, :3].copy()
-            if flipped:
-                R[:, :2] *= -1.0  # turned by pi about the approach axis (hand z)
-            pre = grasp - approach_distance * R[:, 2]
-            above = np.array([pre[0], pre[1], max(pre[2], grasp[2] + cfg.tool.approach_height)])
-            lifted = grasp + lift_height * _UP
-            lines = [(above, pre, cfg.descend_speed, "descend"),
-                     (pre, grasp, cfg.grasp_speed, "descend"),
-                     (grasp, lifted, cfg.grasp_speed, "lift")]
-            points, phases = [above[None]], [_Phase("approach", 1)]
-            for a, b, speed, name in lines:
-                length = float(np.linalg.norm(b - a))
-                if length > 1e-9:
-                    n = _steps(length, cfg.line_step)
-                    points.append(_line(a[None], b[None], n)[0])
-                    phases.append(_Phase(name, n, np.array([length / n]), speed))
-            planned = self._plan(R[None], np.concatenate(points)[None], phases, q0, None)[0]
-            if isinstance(planned, PlanFailure):
-                failure = failure or planned
-            elif best is None or planned.duration < best.duration:
-                best = planned
-        if best is None:
-            assert failure is not None
-            return failure
-        return _split(best, best.phases.index("lift"))
+        grasp, R = hand[:3, 3], hand[:3, :3]
+        pre = grasp - approach_distance * R[:, 2]
+        above = np.array([pre[0], pre[1], max(pre[2], grasp[2] + cfg.tool.approach_height)])
+        lifted = grasp + lift_height * _UP
+        lines = [(above, pre, cfg.descend_speed, "descend"),
+                 (pre, grasp, cfg.grasp_speed, "descend"),
+                 (grasp, lifted, cfg.grasp_speed, "lift")]
+        points, phases = [above[None]], [_Phase("approach", 1)]
+        for a, b, speed, name in lines:
+            length = float(np.linalg.norm(b - a))
+            if length > 1e-9:
+                n = _steps(length, cfg.line_step)
+                points.append(_line(a[None], b[None], n)[0])
+                phases.append(_Phase(name, n, np.array([length / n]), speed))
+        planned = self._plan(R[None], np.concatenate(points)[None], phases, q0, None)[0]
+        if isinstance(planned, PlanFailure):
+            return planned
+        return _split(planned, planned.phases.index("lift"))
 
     def _grasp_input_error(self, hand: np.ndarray, q_start: np.ndarray,
                            approach_distance: float, lift_height: float) -> str:
