@@ -221,21 +221,17 @@ def test_an_executable_grasp_also_reaches_its_approach_point(planner: GraspPlann
 
 def test_valid_grasps_lists_distinct_grasps_best_first(planner: GraspPlanner) -> None:
     """The grasps tried in turn after a refused one: the first is best_grasps' choice, each
-    has IK at its own pose, none is the turned twin of another (the executor runs either
-    turn), and a 4 cm box offers more than one."""
+    has IK at its own pose, all are different hand poses, and a 4 cm box offers more than
+    one."""
     small = boxes([(0.45, 0.05)], [(0.02, 0.02, 0.02)], yaws=[0.4])
     choices = planner.valid_grasps(scene_of(small), 0, executable=True, limit=4)
     assert len(choices) == 4
     (best,) = planner.best_grasps(scene_of(small), 0, executable=True)
     assert best is not None
     np.testing.assert_array_equal(choices[0].hand, best.hand)
-    offset = planner.config.collision.gripper.tcp_offset
-    keys = set()
     for c in choices:
         np.testing.assert_allclose(planner.arm.hand_pose(c.q)[:3, 3], c.hand[:3, 3], atol=2e-3)
-        tcp = c.hand[:3, 3] + offset * c.hand[:3, 2]
-        keys.add(tuple(np.round(np.concatenate([tcp, c.hand[:3, 2]]), 6)))
-    assert len(keys) == 4
+    assert len({tuple(np.round(c.hand, 6).ravel()) for c in choices}) == 4
     assert len(planner.valid_grasps(scene_of(small), 0, limit=1)) == 1
     with pytest.raises(ValueError, match="limit must be >= 1"):
         planner.valid_grasps(scene_of(small), 0, limit=0)

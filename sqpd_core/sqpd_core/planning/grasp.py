@@ -259,9 +259,9 @@ class GraspPlanner:
     def valid_grasps(self, scene: Scene, target: int, executable: bool = False,
                      limit: int = 3) -> list[GraspChoice]:
         """Up to ``limit`` valid grasps of ``target`` in a single scene (K = 1), in candidate
-        order, each at another tool-tip position or approach (the executor plans both turns of
-        a hand about its approach axis and runs the shorter, so a candidate and its turned twin
-        are one grasp to it). What :meth:`best_grasps` returns first comes first."""
+        order (a hand pose and its twin turned by pi about the approach axis are two: the wrist
+        camera sits elsewhere, and the arm may reach one and not the other). What
+        :meth:`best_grasps` returns first comes first."""
         if scene.poses.shape[0] != 1:
             raise ValueError(f"valid_grasps takes one scene, got {scene.poses.shape[0]}")
         if limit < 1:
@@ -270,7 +270,7 @@ class GraspPlanner:
 
     def _valid(self, scene: Scene, target: int, executable: bool,
                limit: int) -> list[list[GraspChoice]]:
-        """Per scene, up to ``limit`` valid grasps (distinct tool tip or approach), timed."""
+        """Per scene, up to ``limit`` valid grasps, timed."""
         t0 = time.perf_counter()
         try:
             return self._valid_grasps(scene, target, executable, limit)
@@ -302,17 +302,12 @@ class GraspPlanner:
         free = ~grasp_collision(stacked, hands, self.config)
         first = np.concatenate([[0], np.cumsum(counts)])
         for k in range(k_count):
-            taken: list[np.ndarray] = []  # (tool tip, approach) of the grasps chosen so far
             for c in np.flatnonzero(free[first[k]:first[k + 1]]):
-                hand, tcp = per_scene[k].hand[c], per_scene[k].tcp[c]
-                key = np.concatenate([tcp, hand[:3, 2]])
-                if any(np.allclose(key, t, atol=1e-9) for t in taken):
-                    continue  # the turned twin of a chosen grasp
+                hand = per_scene[k].hand[c]
                 result = solve_hand_ik(self.arm, hand, ik_seeds(self.arm, hand), self.config.ik)
                 if result.success and (not executable or self._reaches_above(hand, result.q)):
                     choices[k].append(GraspChoice(hand, result.q, float(per_scene[k].opening[c]),
                                                   GraspKind(per_scene[k].kind[c])))
-                    taken.append(key)
                     if len(choices[k]) == limit:
                         break
         return choices

@@ -18,8 +18,9 @@ reason). Then, up to ``max_steps`` pushes:
 2. ``task_done`` on the observed state -> ``done`` (grasping: then the grasp of
    :class:`~sqpd_core.planning.grasp.GraspPlanner` is executed on ``/sqpd/execute_grasp``;
    where it fails and a fresh observation shows nothing moved, e.g. the executor refused it
-   (no IK along the descent, the safety envelope), the next valid grasp at another position is
-   tried, up to ``grasp_attempts`` in all, then ``grasp_failed``); after ``max_steps`` pushes
+   (no IK along the descent, the safety envelope), the next valid grasp (another position, or
+   the hand turned by pi) is tried, up to ``grasp_attempts`` in all, then ``grasp_failed``);
+   after ``max_steps`` pushes
    -> ``max_steps`` (a failure);
 3. one MPC step, :func:`sqpd_core.planning.mpc.plan_push`. ``planner: model`` predicts with the
    dynamics service through :class:`~sqpd_ros.service_dynamics.ServiceDynamics` (all K
@@ -231,7 +232,7 @@ class MPCPlanner(Node):
                                     "the run, the paper's criterion)")
         self._grasp_force = param("grasp_force", 20.0, "grasp force of /sqpd/execute_grasp [N]",
                                   bounds=(0.1, 140.0))
-        self._grasp_attempts = param("grasp_attempts", 3, "valid grasps tried in turn where a "
+        self._grasp_attempts = param("grasp_attempts", 4, "valid grasps tried in turn where a "
                                      "failed one moved nothing (e.g. refused by the executor)",
                                      bounds=(1, 20))
         self._frame = arm_model(arm_id).base_frame
