@@ -474,6 +474,8 @@ class MPCPlanner(Node):
                 if attempt == len(choices) or not await self._unmoved(handle, objects):
                     raise _RunEnded("grasp_failed", f"grasp {attempt} of {len(choices)}: "
                                     f"{message}")
+                self.get_logger().info(f"grasp {attempt} of {len(choices)} failed and nothing "
+                                       f"moved ({message}): the next one")
         return True
 
     def _grasp_goal(self, choice: GraspChoice) -> ExecuteGrasp.Goal:
@@ -485,20 +487,24 @@ class MPCPlanner(Node):
                                  approach_distance=self._grasp_config.approach_distance)
 
     async def _unmoved(self, handle: ServerGoalHandle, objects: ObjectSet) -> bool:
-        """Whether the first observation ``observation_delay`` from now has the objects of
-        ``objects`` where they were (same count, Hungarian-matched centres within
-        UNCHANGED_TOLERANCE)."""
+        """Whether one of the next ``perception_retries`` + 1 observations from
+        ``observation_delay`` on has the objects of ``objects`` where they were (same count,
+        Hungarian-matched centres within UNCHANGED_TOLERANCE; segmentation may merge touching
+        objects in one cloud and not in the next)."""
         after = self._now_ns() + round(1e9 * self._timeouts["observation_delay"])
         timeout = self._timeouts["perception_timeout"]
-        if not await self._until(handle, partial(self._has_fresh, after), timeout):
-            raise _RunEnded("perception_timeout", f"no /sqpd/objects stamped after "
-                            f"{after / 1e9:.3f} s within {timeout} s")
-        xy = superquadric_arrays(self._fresh(after).objects)["positions"][:, :2]
-        if len(xy) != objects.num_objects:
-            return False
         before = objects.poses[:, :2, 3]
-        moved = np.linalg.norm(xy[associate(xy, before)] - before, axis=-1)
-        return bool(moved.max() < UNCHANGED_TOLERANCE)
+        for _ in range(self._retries + 1):
+            if not await self._until(handle, partial(self._has_fresh, after), timeout):
+                raise _RunEnded("perception_timeout", f"no /sqpd/objects stamped after "
+                                f"{after / 1e9:.3f} s within {timeout} s")
+            msg = self._fresh(after)
+            xy = superquadric_arrays(msg.objects)["positions"][:, :2]
+            if len(xy) == objects.num_objects and np.linalg.norm(
+                    xy[associate(xy, before)] - before, axis=-1).max() < UNCHANGED_TOLERANCE:
+                return True
+            after = _stamp_ns(msg)
+        return False
 
     async def _execute_push(self, handle: ServerGoalHandle, push: _Candidate,
                             times: dict[str, float]) -> tuple[bool, str]:
