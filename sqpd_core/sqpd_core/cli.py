@@ -13,6 +13,8 @@ import sys
 from importlib.metadata import entry_points
 
 ENTRY_POINT_GROUP = "sqpd.commands"
+#: Exit status of a command ended by an interrupt (128 + SIGINT, what a shell reports).
+EXIT_INTERRUPTED = 130
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -29,13 +31,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run one subcommand; its exit code. A ``ValueError`` (what every validated config raises
-    on a bad setting) becomes one line on stderr and exit status 2, as argparse's own errors."""
+    on a bad setting) becomes one line on stderr and exit status 2, as argparse's own errors;
+    an interrupt (Ctrl-C, or SIGTERM where the command turns it into one) one line and 130,
+    the shell's status for SIGINT, once the command's own clean-up ran."""
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except ValueError as error:
         print(f"sqpd {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"sqpd {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -47,7 +47,7 @@ from sqpd_interfaces.msg import SuperquadricArray
 from sqpd_ros.cell import DEFAULT_NODES
 from sqpd_ros.conversions import InputError, decode_base_cloud, superquadric_arrays
 from sqpd_ros.live_view import FEEDBACK_TOPIC, viewer_url
-from sqpd_ros.runner import use_own_domain
+from sqpd_ros.runner import driver_context, use_own_domain
 from sqpd_ros.segmentation_node import CLOUD_QOS
 from sqpd_ros.task_goal import TASK_KINDS
 from sqpd_ros.task_trials import (
@@ -279,8 +279,7 @@ def run_demo(config: DemoConfig) -> int:
     graph = _start(config, params_file, trial.run_dir)
     cell = CellGeometry()
     grasp = GraspPlanner(GraspConfig()) if TASK_KINDS[config.task] in GRASP_TASKS else None
-    context = rclpy.Context()
-    rclpy.init(context=context)
+    context = driver_context()
     client = None
     try:
         client = _Client(context)

@@ -36,7 +36,7 @@ from sqpd_core.planning.push_sampler import MPC_TIP_RATIO, PushSamplerConfig
 from sqpd_core.provenance import run_record
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.client import call_service
-from sqpd_ros.runner import use_own_domain
+from sqpd_ros.runner import driver_context, use_own_domain
 from sqpd_ros.service_dynamics import ServiceDynamics
 from sqpd_ros.task_goal import TASK_KINDS
 from sqpd_ros.task_trials import TrialConfig, _Client, _Graph, _reset
@@ -102,8 +102,7 @@ def run_plan_bench(scenes: int, seed: int = 0, tasks: tuple[str, ...] = tuple(PL
     provenance = run_record(data={"run_dir": run_dir}, seed=seed)
     cell = CellGeometry()
     graph = _Graph()
-    context = rclpy.Context()
-    rclpy.init(context=context)
+    context = driver_context()
     client = None
     steps: list[dict] = []
     try:

@@ -32,7 +32,7 @@ from sqpd_core.provenance import run_record, write_json_atomic
 from sqpd_interfaces.msg import SuperquadricArray
 from sqpd_ros.bag_recorder import SCENE_TRUTH_TOPIC, BagRecorder
 from sqpd_ros.conversions import superquadric_msg
-from sqpd_ros.runner import use_own_domain
+from sqpd_ros.runner import driver_context, use_own_domain
 from sqpd_ros.task_command import RECORD_TASKS
 from sqpd_ros.task_trials import (
     TrialConfig,
@@ -107,8 +107,7 @@ def record(config: RecordConfig, progress: bool = True) -> dict:
     provenance = run_record(data={"out": out}, seed=config.seed)
     cell = CellGeometry()
     graph = _Graph()
-    context = rclpy.Context()
-    rclpy.init(context=context)
+    context = driver_context()
     client = recorder = None
     scenes = 0
     try:

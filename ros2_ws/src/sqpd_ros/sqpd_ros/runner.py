@@ -227,3 +227,22 @@ def use_own_domain() -> int:
         os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % _OWN_DOMAINS)
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return int(os.environ["ROS_DOMAIN_ID"])
+
+
+def driver_context() -> rclpy.Context:
+    """An initialised rclpy context for a command that brings up node processes and drives
+    them from its main thread (``sqpd task``, ``sqpd bench --plan`` / ``--soak``,
+    ``sqpd record``, ``sqpd demo``); the caller shuts it down.
+
+    rclpy's signal handlers stay off (by default a SIGINT shuts the context down under the
+    driver's own wait loops; a ``sqpd task`` run once did not end on two SIGINTs with them,
+    the cause not established): SIGINT raises KeyboardInterrupt in the main thread as in any
+    Python program, and SIGTERM is made to do the same, whose default ends the process at once
+    and leaves the node processes it started running. Either way the driver's ``finally``
+    stops them.
+    """
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
+    return context

@@ -20,7 +20,7 @@ from sqpd_core.cell import CellGeometry
 from sqpd_core.planning.costs import GRASP_TASKS
 from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
 from sqpd_core.provenance import run_record, utc_now
-from sqpd_ros.runner import use_own_domain
+from sqpd_ros.runner import driver_context, use_own_domain
 from sqpd_ros.task_goal import TASK_KINDS
 from sqpd_ros.task_trials import TrialConfig, _Client, _Graph, _start_graph, _trial, _wait_graph
 
@@ -56,8 +56,7 @@ def run_soak(minutes: float, task: str = "singulation", planner: str = "sqpdnet"
     cell = CellGeometry()
     grasp = GraspPlanner(GraspConfig()) if TASK_KINDS[task] in GRASP_TASKS else None
     graph = _Graph()
-    context = rclpy.Context()
-    rclpy.init(context=context)
+    context = driver_context()
     client = None
     samples: list[dict] = []
     outcomes: list[str] = []

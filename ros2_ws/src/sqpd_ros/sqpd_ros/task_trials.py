@@ -63,7 +63,7 @@ from sqpd_interfaces.action import ExecutePush, RunTask
 from sqpd_interfaces.srv import PredictPush, ResetScene
 from sqpd_ros.client import call_service
 from sqpd_ros.conversions import superquadric_arrays
-from sqpd_ros.runner import use_own_domain
+from sqpd_ros.runner import driver_context, use_own_domain
 from sqpd_ros.task_command import PLANNERS
 from sqpd_ros.task_goal import TASK_KINDS, default_target
 
@@ -510,8 +510,7 @@ def run_trials(config: TrialConfig) -> dict:
     cell = CellGeometry()
     grasp = GraspPlanner(GraspConfig()) if TASK_KINDS[config.task] in GRASP_TASKS else None
     graph = _Graph()
-    context = rclpy.Context()
-    rclpy.init(context=context)
+    context = driver_context()
     client = None
     records: list[dict] = []
     try:
