@@ -211,9 +211,19 @@ def test_malformed_push_goals_are_refused_with_their_reason(cell, ros) -> None:
     goal = ExecuteGrasp.Goal(hand=pose_msg(np.array([0.4, 0.0, 0.35]),
                                            np.array([1.0, 0.0, 0.0, 0.0])), width=0.0,
                              force=20.0)
-    response = _run(ros, clients["grasp"], goal, timeout=30.0)
+    feedback: list = []
+    response = _run(ros, clients["grasp"], goal, feedback, timeout=30.0)
     assert response.status == GoalStatus.STATUS_ABORTED
     assert "width must be in (0, 0.08] m" in response.result.message
+    # A well-formed grasp the arm cannot do (the hand pointing up, from under the table) is
+    # refused before any motion, without feedback: mpc_planner then tries its next grasp.
+    goal.hand = pose_msg(np.array([0.4, 0.0, 0.30]), np.array([0.0, 0.0, 0.0, 1.0]))
+    goal.width = 0.05
+    response = _run(ros, clients["grasp"], goal, feedback, timeout=30.0)
+    assert response.status == GoalStatus.STATUS_ABORTED
+    assert response.result.message.startswith(("no plan", "safety envelope")), (
+        response.result.message)
+    assert feedback == [] and record["trajectories"] == []
 
 
 def test_a_grasp_lifts_a_small_box(cell, ros) -> None:

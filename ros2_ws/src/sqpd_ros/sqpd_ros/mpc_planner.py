@@ -17,9 +17,10 @@ reason). Then, up to ``max_steps`` pushes:
    object centre outside the workspace -> ``object_left_workspace``;
 2. ``task_done`` on the observed state -> ``done`` (grasping: then the grasp of
    :class:`~sqpd_core.planning.grasp.GraspPlanner` is executed on ``/sqpd/execute_grasp``;
-   where it fails and a fresh observation shows nothing moved, e.g. the executor refused it
-   (no IK along the descent, the safety envelope), the next valid grasp (another position, or
-   the hand turned by pi) is tried, up to ``grasp_attempts`` in all, then ``grasp_failed``);
+   where the executor refused it before anything moved (no IK along the descent, the safety
+   envelope: it sent no feedback, which it does from its first motion on), the next valid
+   grasp (another position, or the hand turned by pi) is tried, up to ``grasp_attempts`` in
+   all; a grasp that ran and failed -> ``grasp_failed``);
    after ``max_steps`` pushes
    -> ``max_steps`` (a failure);
 3. one MPC step, :func:`sqpd_core.planning.mpc.plan_push`. ``planner: model`` predicts with the
@@ -467,15 +468,16 @@ class MPCPlanner(Node):
             choices = self._grasp_planner.valid_grasps(scene, task.target, executable=True,
                                                        limit=self._grasp_attempts)
             for attempt, choice in enumerate(choices, start=1):
+                started: list[bool] = []  # feedback came: the executor began to move
                 ok, message = await self._action(handle, self._grasp, self._grasp_goal(choice),
-                                                 "/sqpd/execute_grasp")
+                                                 "/sqpd/execute_grasp", started)
                 if ok:
                     return True
-                if attempt == len(choices) or not await self._unmoved(handle, objects):
+                if attempt == len(choices) or started:
                     raise _RunEnded("grasp_failed", f"grasp {attempt} of {len(choices)}: "
                                     f"{message}")
-                self.get_logger().info(f"grasp {attempt} of {len(choices)} failed and nothing "
-                                       f"moved ({message}): the next one")
+                self.get_logger().info(f"grasp {attempt} of {len(choices)} refused before any "
+                                       f"motion ({message}): the next one")
         return True
 
     def _grasp_goal(self, choice: GraspChoice) -> ExecuteGrasp.Goal:
@@ -485,26 +487,6 @@ class MPCPlanner(Node):
         return ExecuteGrasp.Goal(hand=pose_msg(position, quaternion), width=width,
                                  force=self._grasp_force,
                                  approach_distance=self._grasp_config.approach_distance)
-
-    async def _unmoved(self, handle: ServerGoalHandle, objects: ObjectSet) -> bool:
-        """Whether one of the next ``perception_retries`` + 1 observations from
-        ``observation_delay`` on has the objects of ``objects`` where they were (same count,
-        Hungarian-matched centres within UNCHANGED_TOLERANCE; segmentation may merge touching
-        objects in one cloud and not in the next)."""
-        after = self._now_ns() + round(1e9 * self._timeouts["observation_delay"])
-        timeout = self._timeouts["perception_timeout"]
-        before = objects.poses[:, :2, 3]
-        for _ in range(self._retries + 1):
-            if not await self._until(handle, partial(self._has_fresh, after), timeout):
-                raise _RunEnded("perception_timeout", f"no /sqpd/objects stamped after "
-                                f"{after / 1e9:.3f} s within {timeout} s")
-            msg = self._fresh(after)
-            xy = superquadric_arrays(msg.objects)["positions"][:, :2]
-            if len(xy) == objects.num_objects and np.linalg.norm(
-                    xy[associate(xy, before)] - before, axis=-1).max() < UNCHANGED_TOLERANCE:
-                return True
-            after = _stamp_ns(msg)
-        return False
 
     async def _execute_push(self, handle: ServerGoalHandle, push: _Candidate,
                             times: dict[str, float]) -> tuple[bool, str]:
@@ -523,15 +505,17 @@ class MPCPlanner(Node):
                     yaw=float(push.yaw), distance=self._cell.push_distance)
 
     async def _action(self, handle: ServerGoalHandle, client: ActionClient, goal,
-                      name: str) -> tuple[bool, str]:
-        """Send ``goal`` and wait for its result: (success, message). A cancel of the run
-        cancels the goal first; an absent server, a server that leaves the graph while the
-        goal runs, or no result in time ends the run."""
+                      name: str, started: list[bool] | None = None) -> tuple[bool, str]:
+        """Send ``goal`` and wait for its result: (success, message); each feedback message
+        appends True to ``started``. A cancel of the run cancels the goal first; an absent
+        server, a server that leaves the graph while the goal runs, or no result in time ends
+        the run."""
         t = self._timeouts
         if not await self._until(handle, client.server_is_ready, t["server_timeout"]):
             raise _RunEnded("execution_failed", f"{name} is not available after "
                             f"{t['server_timeout']} s")
-        sent = client.send_goal_async(goal)
+        sent = client.send_goal_async(
+            goal, None if started is None else (lambda _: started.append(True)))
         if not await self._until(handle, sent.done, t["server_timeout"]):
             raise _RunEnded("execution_failed", f"{name} did not answer the goal")
         child = sent.result()
