@@ -100,7 +100,7 @@ mpc_planner:
     max_push_refusals: 20    # refused pushes in a row (nothing moved) replaced by the next best, 0..1000
     execute_grasp: true      # grasping: execute the found grasp on /sqpd/execute_grasp
     grasp_force: 20.0        # grasp force [N], 0.1..140
-    grasp_attempts: 4        # valid grasps tried in turn where a failed one moved nothing, 1..20
+    grasp_attempts: 4        # valid grasps tried in turn while the executor refuses them before any motion, 1..20
 
 push_executor:
   ros__parameters:

@@ -20,9 +20,8 @@ reason). Then, up to ``max_steps`` pushes:
    where the executor refused it before anything moved (no IK along the descent, the safety
    envelope: it sent no feedback, which it does from its first motion on), the next valid
    grasp (another position, or the hand turned by pi) is tried, up to ``grasp_attempts`` in
-   all; a grasp that ran and failed -> ``grasp_failed``);
-   after ``max_steps`` pushes
-   -> ``max_steps`` (a failure);
+   all; a grasp that ran and failed -> ``grasp_failed``); after ``max_steps`` pushes ->
+   ``max_steps`` (a failure);
 3. one MPC step, :func:`sqpd_core.planning.mpc.plan_push`. ``planner: model`` predicts with the
    dynamics service through :class:`~sqpd_ros.service_dynamics.ServiceDynamics` (all K
    candidates of a horizon-1 step in one PredictPush request; ``dynamics_unavailable`` when it
@@ -233,8 +232,8 @@ class MPCPlanner(Node):
                                     "the run, the paper's criterion)")
         self._grasp_force = param("grasp_force", 20.0, "grasp force of /sqpd/execute_grasp [N]",
                                   bounds=(0.1, 140.0))
-        self._grasp_attempts = param("grasp_attempts", 4, "valid grasps tried in turn where a "
-                                     "failed one moved nothing (e.g. refused by the executor)",
+        self._grasp_attempts = param("grasp_attempts", 4, "valid grasps tried in turn while "
+                                     "the executor refuses them before any motion",
                                      bounds=(1, 20))
         self._frame = arm_model(arm_id).base_frame
         self._grasp_config = GraspConfig(arm_id=arm_id, cell=self._cell)
@@ -481,6 +480,7 @@ class MPCPlanner(Node):
         return True
 
     def _grasp_goal(self, choice: GraspChoice) -> ExecuteGrasp.Goal:
+        """The ExecuteGrasp goal of a grasp: opened GRASP_CLEARANCE wider than the object."""
         width = min(choice.opening + GRASP_CLEARANCE,
                     self._grasp_config.collision.gripper.max_width)
         position, quaternion = pose_to_pos_quat(choice.hand)
