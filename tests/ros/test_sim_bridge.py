@@ -86,6 +86,9 @@ def test_joint_states_rate_and_trajectory_tracking(bridge, ros) -> None:
 
     assert ros.spin_until(lambda: len(clouds) >= 4, 60.0), f"{len(clouds)} clouds"
     frames = sorted({_stamp(c) for c in clouds})[-3:]
+    # The joint states up to the last frame may still be in flight when its cloud is in: wait
+    # for a later one (one reliable topic arrives in order, so then every earlier one is here).
+    assert ros.spin_until(lambda: _stamp(states[-1]) > frames[-1], 30.0)
     ticks = [sum(1 for m in states if a < _stamp(m) <= b)
              for a, b in zip(frames[:-1], frames[1:], strict=True)]
     # 12 per frame; a multiple of 12 where a best-effort cloud between them was not received
