@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from sqpd_core.cell import CellGeometry
+from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, CellGeometry
 from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
 from sqpd_core.dynamics.registry import create_backend
@@ -40,6 +40,8 @@ from sqpd_core.planning.gripper import (
 )
 from sqpd_core.planning.mpc import MPCConfig, plan_push, slender_objects
 from sqpd_core.planning.push_sampler import PushSamplerConfig, push_candidates
+from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
+from sqpd_core.planning.trajectory import MotionConfig, MotionPlanner, PlanFailure
 from sqpd_core.superquadrics import implicit_function, superquadric_mesh
 
 CELL = CellGeometry()
@@ -217,6 +219,27 @@ def test_an_executable_grasp_also_reaches_its_approach_point(planner: GraspPlann
     assert not task_done(task, far.poses, scene_of(far), CELL, planner)
     near = boxes([(0.55, 0.0)], [(0.02, 0.02, 0.02)])
     assert task_done(task, near.poses, scene_of(near), CELL, planner)
+
+
+def test_an_executable_grasp_is_one_the_executor_plans(planner: GraspPlanner) -> None:
+    """Close to the robot's base the grasp pose and the point above it have IK but the
+    descent, planned from the executor's home as push_executor plans it, has none for some
+    grasps: exactly the grasps whose motion plans and passes the envelope are executable."""
+    scene = scene_of(boxes([(0.30, 0.20)], [(0.02, 0.02, 0.02)]))
+    valid = planner.valid_grasps(scene, 0, limit=60)
+    executable = planner.valid_grasps(scene, 0, executable=True, limit=60)
+    motion = MotionPlanner(MotionConfig(arm_id="panda"))  # push_executor's, on its defaults
+    envelope = SafetyEnvelope(SafetyConfig(arm_id="panda", cell=CELL))
+
+    def executed(hand: np.ndarray) -> bool:
+        plan = motion.grasp(hand, np.array(DEFAULT_CAPTURE_JOINTS), 0.10, 0.10)
+        return (not isinstance(plan, PlanFailure) and envelope.check(plan.reach) is None
+                and envelope.check(plan.lift) is None)
+
+    kept = {tuple(np.round(c.hand, 9).ravel()) for c in executable}
+    assert 0 < len(executable) < len(valid) == 12
+    for c in valid:
+        assert executed(c.hand) == (tuple(np.round(c.hand, 9).ravel()) in kept)
 
 
 def test_valid_grasps_lists_distinct_grasps_best_first(planner: GraspPlanner) -> None:

@@ -22,8 +22,13 @@ planning, :meth:`~sqpd_core.planning.safety.SafetyEnvelope.grasp_goal_error`: a 
 object taller than about 13 cm puts the hand above it), and when the hand pose has an inverse
 kinematics solution within the arm's joint limits (:mod:`sqpd_core.kinematics.ik`). Eq. 14's
 terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise. A grasp to
-carry out (a task judged done, the grasp executed) must also have IK at the executed motion's
-first via point, ``approach_height`` above it (``best_grasps(..., executable=True)``).
+carry out (a task judged done, the grasp executed; ``best_grasps(..., executable=True)``) must
+also have the executed motion: :meth:`~sqpd_core.planning.trajectory.MotionPlanner.grasp` from
+``start_joints`` (the executor's home, where the arm rests between pushes), IK at every via point
+of approach, descent and lift, and both trajectories inside the executor's safety envelope
+(:class:`~sqpd_core.planning.safety.SafetyEnvelope`): what the push executor plans and checks
+before it moves. Checking the grasp pose and the first via point only let grasps through whose
+descent had no IK (the executor then refused them).
 """
 
 from __future__ import annotations
@@ -35,11 +40,13 @@ from enum import StrEnum
 
 import numpy as np
 
-from sqpd_core.cell import CellGeometry
+from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, CellGeometry
 from sqpd_core.data.objects import ShapeClass, shape_class_from_exponents
 from sqpd_core.kinematics.franka import ARM_IDS, FrankaArm, arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
 from sqpd_core.planning.gripper import CollisionConfig, Scene, sweep_collision, table_collision
+from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
+from sqpd_core.planning.trajectory import MotionConfig, MotionPlanner, PlanFailure
 
 
 class GraspKind(StrEnum):
@@ -63,6 +70,8 @@ class GraspConfig:
     ik: IKConfig = field(default_factory=IKConfig)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
     cell: CellGeometry = field(default_factory=CellGeometry)  # the box hand origins stay in
+    #: Joints an executed grasp starts from [rad]: the executor's home_joints.
+    start_joints: tuple[float, ...] = DEFAULT_CAPTURE_JOINTS
 
     def __post_init__(self) -> None:
         for name in ("max_opening", "grasp_depth", "approach_distance"):
@@ -81,6 +90,9 @@ class GraspConfig:
             raise ValueError(f"kinds must be a non-empty tuple of GraspKind, got {self.kinds}")
         if self.arm_id not in ARM_IDS:
             raise ValueError(f"arm_id {self.arm_id!r} unknown; one of {', '.join(ARM_IDS)}")
+        if len(self.start_joints) != 7 or not all(map(math.isfinite, self.start_joints)):
+            raise ValueError(f"start_joints must be 7 finite angles [rad], "
+                             f"got {self.start_joints}")
 
 
 @dataclass(frozen=True)
@@ -242,6 +254,8 @@ class GraspPlanner:
         self.config = config
         self.arm: FrankaArm = arm_model(config.arm_id)
         self.elapsed_s = 0.0
+        self._motion = MotionPlanner(MotionConfig(arm_id=config.arm_id))
+        self._envelope = SafetyEnvelope(SafetyConfig(arm_id=config.arm_id, cell=config.cell))
 
     def best_grasps(self, scene: Scene, target: int,
                     executable: bool = False) -> list[GraspChoice | None]:
@@ -249,10 +263,9 @@ class GraspPlanner:
 
         Candidates are generated per scene (the target's predicted pose), collision-checked
         in one batch, then IK runs on the collision-free ones in order until one succeeds.
-        With ``executable`` the arm must also reach the executed grasp's first via point,
-        ``approach_height`` above the grasp on the vertical through the pre-grasp pose
-        (:mod:`sqpd_core.planning.trajectory`; IK from the grasp's joints): for the grasp
-        that is carried out, not for the cost of predicted scenes (one more IK per scene).
+        With ``executable`` the executed motion must also plan and pass the safety envelope
+        (see the module docstring): for the grasp that is carried out, not for the cost of
+        predicted scenes (one motion plan per collision-free candidate).
         """
         return [c[0] if c else None for c in self._valid(scene, target, executable, 1)]
 
@@ -277,13 +290,14 @@ class GraspPlanner:
         finally:
             self.elapsed_s += time.perf_counter() - t0
 
-    def _reaches_above(self, hand: np.ndarray, q: np.ndarray) -> bool:
-        """Whether IK reaches the executed grasp's first via point above ``hand``."""
-        pre = hand[:3, 3] - self.config.approach_distance * hand[:3, 2]
-        above = hand.copy()
-        above[:3, 3] = (pre[0], pre[1], max(pre[2], hand[2, 3]
-                                            + self.config.collision.tool.approach_height))
-        return solve_hand_ik(self.arm, above, q[None], self.config.ik).success
+    def _executable(self, hand: np.ndarray) -> bool:
+        """Whether the executor's grasp motion at ``hand`` plans from ``start_joints`` and
+        passes its safety envelope."""
+        motion = self._motion.grasp(hand, np.array(self.config.start_joints),
+                                    self.config.approach_distance,
+                                    self._motion.config.lift_height)
+        return (not isinstance(motion, PlanFailure) and self._envelope.check(motion.reach) is None
+                and self._envelope.check(motion.lift) is None)
 
     def _valid_grasps(self, scene: Scene, target: int, executable: bool,
                       limit: int) -> list[list[GraspChoice]]:
@@ -305,7 +319,7 @@ class GraspPlanner:
             for c in np.flatnonzero(free[first[k]:first[k + 1]]):
                 hand = per_scene[k].hand[c]
                 result = solve_hand_ik(self.arm, hand, ik_seeds(self.arm, hand), self.config.ik)
-                if result.success and (not executable or self._reaches_above(hand, result.q)):
+                if result.success and (not executable or self._executable(hand)):
                     choices[k].append(GraspChoice(hand, result.q, float(per_scene[k].opening[c]),
                                                   GraspKind(per_scene[k].kind[c])))
                     if len(choices[k]) == limit:
