@@ -6,12 +6,19 @@ fault table: the fault, what happened, the time to detect or recover.
 
 The planner's timeouts are shortened for the tests (sqpd_params.yaml has 30 s; the real cell
 keeps those), so every detection is bounded by a few of them.
+
+After each kill ``fastdds shm clean`` removes the shared-memory files of the dead participant
+(only files no live process holds), as the README's troubleshooting table says to do on the cell:
+in one fresh-clone CI run without it a restarted recognition logged ``Failed init_port
+fastrtps_port25175: open_and_lock_file failed`` and no /sqpd/objects came for 120 s, nor in the
+next tests (Fast DDS's shared-memory transport; upstream eProsima/Fast-DDS issues 2003 and 5737).
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -74,9 +81,14 @@ class _Cell:
         _wait_graph(self.client, self.config, self.graph)
 
     def kill(self, name: str) -> float:
+        """SIGKILL ``name``, wait for it, clean its shared memory (see the module docstring);
+        the monotonic time of the kill."""
         os.killpg(self.graph.processes[name].pid, signal.SIGKILL)
+        killed = time.monotonic()
         self.graph.processes[name].wait(30.0)
-        return time.monotonic()
+        subprocess.run(["fastdds", "shm", "clean"], check=True, capture_output=True,
+                       timeout=60.0)
+        return killed
 
     def restart(self, name: str, params: dict) -> None:
         self.graph.start(name, params, self.logs)
