@@ -285,6 +285,47 @@ def test_grasping_trials_draw_targets_that_pushes_can_free() -> None:
         _solvable(truth, poses, CELL, None)
 
 
+def test_grasping_trials_are_judged_before_the_grasp_and_on_the_lift() -> None:
+    """A grasping trial is judged on the true state after the last push (a valid, executable
+    grasp of the true target there) and on the executed grasp having lifted the target by
+    MIN_LIFT: a 6 cm cylinder standing free and lifted 9 cm is a success although the lifted
+    state, judged as a scene, may have no grasp; lifted 1 cm it is ``not_lifted``; walled in by
+    four boxes the planner's ``done`` was on perception only."""
+    from sqpd_ros.task_trials import MIN_LIFT, _judge, _Truth
+
+    planner = GraspPlanner(GraspConfig())
+    sizes = np.array([(0.03, 0.03, 0.05), (0.02, 0.03, 0.05), (0.03, 0.02, 0.05),
+                      (0.02, 0.03, 0.05), (0.03, 0.02, 0.05)])
+    e1, e2 = np.full(5, 0.2), np.array([1.0, 0.2, 0.2, 0.2, 0.2])
+    truth = _Truth(sizes, e1, e2, Task(TaskKind.GRASP_CLUTTER, target=0))
+
+    def scene(wall: float) -> np.ndarray:
+        poses = se2_pose(np.array([0.40, 0.40 + wall, 0.40, 0.40 - wall, 0.40]),
+                         np.array([0.0, 0.0, wall, 0.0, -wall]), np.zeros(5))
+        poses[:, 2, 3] = CELL.table_z + sizes[:, 2]
+        return poses
+
+    def lifted(poses: np.ndarray, dz: float) -> np.ndarray:
+        out = poses.copy()
+        out[0, 2, 3] += dz
+        return out
+
+    free, walled = scene(0.15), scene(0.055)
+    failure, holds, lift = _judge(truth, "done", free, lifted(free, 0.09), CELL, planner)
+    assert (failure, holds) == (None, True) and lift == pytest.approx(0.09)
+    assert abs(MIN_LIFT - 0.05) < 1e-12
+    assert _judge(truth, "done", free, lifted(free, 0.01), CELL, planner)[:2] == ("not_lifted",
+                                                                                   True)
+    assert _judge(truth, "done", walled, lifted(walled, 0.09), CELL, planner)[:2] == (
+        "done_on_perception_only", False)
+    assert _judge(truth, "max_steps", free, free, CELL, planner)[0] == "max_steps"
+    off = free.copy()
+    off[1, 2, 3] = CELL.table_z - 0.2  # a neighbour fell off the table
+    assert _judge(truth, "done", free, lifted(off, 0.09), CELL, planner)[0] == "fell_off"
+    moving = _Truth(sizes, e1, e2, Task(TaskKind.SINGULATION))
+    assert _judge(moving, "done", walled, free, CELL, None)[2] is None  # no lift without a grasp
+
+
 def test_trial_goals_carry_the_horizon_and_bad_settings_are_refused() -> None:
     """``sqpd task --horizon H`` reaches RunTask.horizon (0 = the task's); a negative horizon is
     refused before anything starts."""

@@ -18,6 +18,12 @@ paper's criteria (:func:`sqpd_core.planning.costs.task_done` on the true shapes 
 - the target (grasping, interactive moving) is the true object matched to the one the planner
   took as its target (the task's rule on its first observation; the rules tie on true shapes);
 - success = the planner stopped with ``done`` AND the task holds in the true state;
+- grasping: the planner executes the grasp it found (mpc_planner's ``execute_grasp``), so the
+  task is judged on the true state before the grasp, after the last push (the paper's
+  criterion: the true target has a valid, executable grasp there), AND the executed grasp must
+  have lifted the true target by at least :data:`MIN_LIFT` (else failure ``not_lifted``). The
+  state after the lift is no judge of graspability: a target held 10 cm up has no executable
+  grasp where it hangs;
 - an object outside the workspace or below the table top (fell off) = failure ``fell_off``;
 - the step limit = failure ``max_steps``; ``done`` on the recognised but not the true state =
   failure ``done_on_perception_only``; any other stop = failure with the planner's reason.
@@ -58,6 +64,7 @@ from sqpd_core.geometry import pose_from_pos_quat
 from sqpd_core.planning.costs import GRASP_TASKS, Task, TaskKind, objects_on_table, task_done
 from sqpd_core.planning.grasp import GraspConfig, GraspPlanner
 from sqpd_core.planning.gripper import Scene
+from sqpd_core.planning.trajectory import MotionConfig
 from sqpd_core.provenance import run_record
 from sqpd_interfaces.action import ExecutePush, RunTask
 from sqpd_interfaces.srv import PredictPush, ResetScene
@@ -80,6 +87,8 @@ DEFAULT_OBJECTS = {"moving": 3, "singulation": 3, "interactive_moving": 3,
 MAX_DRAWS = 200
 #: Seed offset between the draws of one trial.
 DRAW_SEED_STEP = 1000
+#: Rise of the true target's centre a grasping success needs [m]: half the executed lift.
+MIN_LIFT = 0.5 * MotionConfig().lift_height
 #: Wall-time metrics of the feedback [ms].
 STEP_TIMES = ("perception_ms", "plan_ms", "prediction_ms", "collision_ms", "grasp_ms",
               "execution_ms")
@@ -285,6 +294,27 @@ def _done(truth: _Truth, poses: np.ndarray, cell: CellGeometry,
     return task_done(truth.task, poses, scene, cell, grasp)
 
 
+def _judge(truth: _Truth, reason: str, last_push: np.ndarray, final: np.ndarray,
+           cell: CellGeometry, grasp: GraspPlanner | None) -> tuple[str | None, bool, float | None]:
+    """A trial's (failure or None, whether the task holds in the true state, the target's lift
+    [m] or None) from the planner's stop ``reason`` and the true poses (N, 4, 4) after the last
+    push and at the end (the module docstring's criteria)."""
+    lift = None
+    on_table = objects_on_table(final, cell.table_z, cell)
+    if truth.task.kind in GRASP_TASKS:  # judged before the grasp, then lifted
+        target = truth.task.target
+        lift = float(final[target, 2, 3] - last_push[target, 2, 3])
+        holds = on_table and _done(truth, last_push, cell, grasp)
+        done = holds and lift >= MIN_LIFT
+    else:
+        holds = done = on_table and _done(truth, final, cell, grasp)
+    if not on_table:
+        return "fell_off", holds, lift
+    if reason == "done":
+        return (None if done else "not_lifted" if holds else "done_on_perception_only"), holds, lift
+    return reason, holds, lift
+
+
 def _reset(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
            grasp: GraspPlanner | None) -> tuple[int, str, _Truth, np.ndarray]:
     """Drop the trial's scene: (seed, object set, true shapes and task, (N, 4, 4) poses)."""
@@ -342,10 +372,11 @@ def _objects_poses(objects) -> np.ndarray:
 
 
 def _run_goal(client: _Client, config: TrialConfig, before: np.ndarray
-              ) -> tuple[RunTask.Result, int, list[dict], list]:
+              ) -> tuple[RunTask.Result, int, list[dict], list, np.ndarray]:
     """Send the goal, record every step's feedback; (result, goal status, steps, the objects
     the first push was planned on: the planner's first observation in its tracked order, empty
-    when no push ran)."""
+    when no push ran, and the true poses (N, 4, 4) after the last push: ``before`` when none
+    ran)."""
     steps: list[dict] = []
     truth_before = [before]
     first: list = []
@@ -374,7 +405,7 @@ def _run_goal(client: _Client, config: TrialConfig, before: np.ndarray
     await_result(client, result, config.trial_timeout)
     answer = result.result()
     client.spin_until(lambda: False, 0.2)  # the last feedback, if it trails the result
-    return answer.result, int(answer.status), steps, first
+    return answer.result, int(answer.status), steps, first, truth_before[-1]
 
 
 def await_result(client: _Client, result: Future, timeout: float) -> None:
@@ -396,22 +427,16 @@ def _trial(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
     """One trial, judged on the ground truth (see the module docstring)."""
     seed, object_set, truth, before = _reset(client, config, trial, cell, grasp)
     wall0, sim0 = time.monotonic(), client.now_s()
-    result, status, steps, first = _run_goal(client, config, before)
+    result, status, steps, first, last_push = _run_goal(client, config, before)
     wall_s, sim_end = time.monotonic() - wall0, client.now_s()
     final = client.truth_after(sim_end, 60.0)
     by_shape = truth.task.target
     truth = _planner_target(truth, first or result.final_objects, before)
-    on_table = objects_on_table(final, cell.table_z, cell)
-    done = on_table and _done(truth, final, cell, grasp)
-    if not on_table:
-        failure = "fell_off"
-    elif result.reason == "done":
-        failure = None if done else "done_on_perception_only"
-    else:
-        failure = result.reason
+    failure, holds, lift = _judge(truth, result.reason, last_push, final, cell, grasp)
     return {"trial": trial, "seed": seed, "object_set": object_set, "success": failure is None,
             "failure": failure, "reason": result.reason, "message": result.message,
-            "status": status, "steps": int(result.steps), "true_task_holds": bool(done),
+            "status": status, "steps": int(result.steps), "true_task_holds": bool(holds),
+            "target_lift_m": None if lift is None else round(lift, 4),
             "wall_s": wall_s, "sim_s": sim_end - sim0,
             "real_time_factor": (sim_end - sim0) / wall_s if wall_s > 0 else None,
             "final_true_xy": final[:, :2, 3].round(4).tolist(),
