@@ -310,3 +310,40 @@ def test_grasp_goal_check(envelope: SafetyEnvelope, position: tuple[float, ...],
     error = envelope.grasp_goal_error(np.array(position), np.array(quaternion), width, force,
                                       0.0, 0.0)
     assert (error == "") if not words else (words in error), error
+
+
+def test_a_grasp_that_lowers_the_wrist_onto_the_table_is_refused(
+        planner: MotionPlanner, envelope: SafetyEnvelope) -> None:
+    """Rule 7: of the grasps of a 6 cm cylinder that pass every other rule, the side grasps
+    whose wrist centre comes below 13 cm above the table (as in a simulated trial whose wrist
+    links stalled on the table top) are refused, naming the phase; top grasps pass, and so
+    does a push."""
+    from sqpd_core.data.objects import ShapeClass
+    from sqpd_core.geometry import se2_pose
+    from sqpd_core.planning.grasp import GraspConfig, GraspKind, grasp_candidates
+    from sqpd_core.planning.trajectory import PlanFailure
+
+    pose = se2_pose(np.array([0.45]), np.array([0.1]), np.zeros(1))[0]
+    pose[2, 3] = CELL.table_z + 0.05
+    grasps = grasp_candidates(pose, np.array([0.03, 0.03, 0.05]), ShapeClass.CYLINDER,
+                              GraspConfig())
+    frame = f"{envelope.arm.arm_id}_link6"
+    without_rule = SafetyEnvelope(SafetyConfig(min_wrist_height=0.0))
+    refused, passed = [], []
+    for hand, kind in zip(grasps.hand, grasps.kind, strict=True):
+        motion = planner.grasp(hand, CAPTURE, 0.10, 0.10)
+        if isinstance(motion, PlanFailure) or without_rule.check(motion.reach) is not None:
+            continue  # refused by another rule, or no plan
+        lowest = min(envelope.arm.frame_pose(frame, q)[2, 3]
+                     for q in motion.reach.positions) - CELL.table_z
+        reason = envelope.check(motion.reach)
+        (passed if reason is None else refused).append((kind, lowest, reason))
+    assert refused and all(k is GraspKind.SIDE and low < 0.13 and r.startswith("wrist:")
+                           and ("(descend)" in r or "(approach)" in r)
+                           for k, low, r in refused), refused
+    assert any(k is GraspKind.TOP for k, _, _ in passed)
+    assert all(low >= 0.13 for _, low, _ in passed)
+    push = planner.push(np.array([0.40, 0.0, CELL.table_z + 0.01]), 0.3, 0.1, CAPTURE, CAPTURE)
+    assert envelope.check(push) is None
+    with pytest.raises(ValueError, match="wrist_samples"):
+        SafetyConfig(wrist_samples=-1)

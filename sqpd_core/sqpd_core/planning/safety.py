@@ -14,7 +14,15 @@ interpolant through its knots (start at rest, then every point with its velocity
 5. ``workspace box``: every corner of the gripper boxes (hand, both fingers fully open, wrist
    camera; :class:`~sqpd_core.planning.gripper.GripperModel`) inside the box over the
    workspace (:class:`~sqpd_core.cell.CellGeometry`) grown by the margins, up to ``ceiling``;
-6. ``table``: the lowest gripper corner at least ``min_height`` above the table top.
+6. ``table``: the lowest gripper corner at least ``min_height`` above the table top;
+7. ``wrist``: the wrist centre (``<arm_id>_link6`` origin, where joints 5-7's axes meet the
+   forearm) at least ``min_wrist_height`` above the table top, at every knot and at
+   ``wrist_samples`` interior instants of every segment (sampled, not certified like 5 and 6;
+   the margin is the rule's). The gripper rules do not see the forearm and wrist: a side grasp
+   of a low object puts them on the table. In the simulated cell (a kinematic sweep of the
+   executed grasps of 12 random scenes, the robot's collision hulls against the table) the
+   wrist links touched the table with the wrist centre 0.095-0.115 m above it, and not at
+   0.116 m and above; pushes and top grasps keep it above 0.2 m.
 
 Rules 5 and 6 hold on the whole continuous path, not only at samples: between two instants a
 corner moves at most ``sum_j R_j |qd_j| dt``, with ``R_j`` a bound on the distance of any corner
@@ -64,6 +72,8 @@ class SafetyConfig:
     margin_side: float = 0.15  # box reach beside the workspace, +-y [m]
     ceiling: float = 0.95  # box top above the table top [m]
     min_height: float = 0.002  # lowest gripper corner above the table top [m]
+    min_wrist_height: float = 0.13  # lowest wrist centre above the table top (rule 7) [m]
+    wrist_samples: int = 8  # interior instants per segment where rule 7 is checked
     velocity_fraction: float = 0.8  # largest |joint velocity| / the arm's limit [-]
     max_push_distance: float = CellGeometry.push_distance  # longest accepted push [m]
     coarse_spacing: float = 0.05  # corner travel bound of the first path intervals [m]
@@ -72,7 +82,10 @@ class SafetyConfig:
     def __post_init__(self) -> None:
         if self.arm_id not in ARM_IDS:
             raise ValueError(f"arm_id {self.arm_id!r} unknown; one of {', '.join(ARM_IDS)}")
-        for name in ("margin_back", "margin_front", "margin_side", "min_height"):
+        if self.wrist_samples < 0:
+            raise ValueError(f"wrist_samples must be >= 0, got {self.wrist_samples}")
+        for name in ("margin_back", "margin_front", "margin_side", "min_height",
+                     "min_wrist_height"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be finite and >= 0 [m], got {value}")
@@ -130,7 +143,7 @@ class SafetyEnvelope:
     def check(self, trajectory: ArmTrajectory) -> str | None:
         """None if ``trajectory`` passes every rule, else the first broken rule and where."""
         for rule in (self._structure, self._timing, self._joint_limits, self._velocity,
-                     self._path):
+                     self._path, self._wrist):
             reason = rule(trajectory)
             if reason is not None:
                 return reason
@@ -192,6 +205,25 @@ class SafetyEnvelope:
         return (f"velocity: {self.arm.joint_names[joint]} reaches {peak[segment, joint]:.3f} "
                 f"rad/s on segment {segment} ({trajectory.phases[segment]}), allowed "
                 f"{self._speed[joint]:.3f} rad/s ({self.config.velocity_fraction:g} of the limit)")
+
+    def _wrist(self, trajectory: ArmTrajectory) -> str | None:
+        """Rule 7 at the knots and ``wrist_samples`` interior instants of each segment."""
+        times, q, v = trajectory.knots()
+        per = self.config.wrist_samples + 1
+        segment = np.repeat(np.arange(len(times) - 1), per)
+        s = np.tile(np.arange(per) / per, len(times) - 1)
+        samples = np.vstack([hermite_sample(times, q, v, segment, s), q[-1:]])
+        frame = f"{self.arm.arm_id}_link6"
+        heights = np.array([self.arm.frame_pose(frame, row)[2, 3] for row in samples])
+        heights -= self.config.cell.table_z
+        worst = int(np.argmin(heights))
+        if heights[worst] >= self.config.min_wrist_height:
+            return None
+        where = min(int(segment[worst]) if worst < len(segment) else len(times) - 2,
+                    len(trajectory.phases) - 1)
+        return (f"wrist: the wrist centre comes {heights[worst]:.3f} m above the table on "
+                f"segment {where} ({trajectory.phases[where]}), at least "
+                f"{self.config.min_wrist_height:g} m allowed")
 
     def _path(self, trajectory: ArmTrajectory) -> str | None:
         """Rules 5 and 6 on the continuous path (the certification of the module docstring)."""
