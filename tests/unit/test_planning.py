@@ -15,7 +15,7 @@ from sqpd_core.data.objects import ShapeClass
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
 from sqpd_core.dynamics.registry import create_backend
 from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
-from sqpd_core.geometry import se2_pose
+from sqpd_core.geometry import pose_to_pos_quat, received_pose, se2_pose
 from sqpd_core.kinematics.franka import arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
 from sqpd_core.planning.costs import (
@@ -231,8 +231,9 @@ def test_an_executable_grasp_is_one_the_executor_plans(planner: GraspPlanner) ->
     motion = MotionPlanner(MotionConfig(arm_id="panda"))  # push_executor's, on its defaults
     envelope = SafetyEnvelope(SafetyConfig(arm_id="panda", cell=CELL))
 
-    def executed(hand: np.ndarray) -> bool:
-        plan = motion.grasp(hand, np.array(DEFAULT_CAPTURE_JOINTS), 0.10, 0.10)
+    def executed(hand: np.ndarray) -> bool:  # as push_executor receives and plans it
+        plan = motion.grasp(received_pose(*pose_to_pos_quat(hand)),
+                            np.array(DEFAULT_CAPTURE_JOINTS), 0.10, 0.10)
         return (not isinstance(plan, PlanFailure) and envelope.check(plan.reach) is None
                 and envelope.check(plan.lift) is None)
 

@@ -237,6 +237,26 @@ def pose_from_pos_quat(pos: ArrayLike, quat: ArrayLike) -> FloatArray:
     return make_pose(quat_to_matrix(quat), pos)
 
 
+def received_pose(pos: ArrayLike, quat: ArrayLike) -> FloatArray:
+    """The pose a receiver rebuilds from a ``geometry_msgs/Pose``'s position and quaternion
+    (as :func:`pose_from_pos_quat`, the quaternion divided by its norm first).
+
+    The one conversion push_executor applies to a grasp goal and the grasp check applies to
+    the pose it will send (``received_pose(*pose_to_pos_quat(T))``): both then plan bit for bit
+    the same pose. The round trip moves a rotation that is orthonormal to ~1e-8 (object poses
+    from a physics engine) by ~4e-9, and the executor's IK chain can take another branch on
+    that: 5 of the 125 executable grasps of 30 random scenes had no executed motion after it.
+
+    Args:
+        pos: (..., 3) float64 position [m]. quat: (..., 4) float64 ``(x, y, z, w)``, nonzero.
+
+    Returns:
+        (..., 4, 4) float64 rigid transforms.
+    """
+    q = np.asarray(quat, dtype=np.float64)
+    return pose_from_pos_quat(pos, q / np.linalg.norm(q, axis=-1, keepdims=True))
+
+
 def pose_to_pos_quat(T: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Split a pose into position and canonical quaternion (inverse of pose_from_pos_quat).
 

@@ -42,6 +42,7 @@ import numpy as np
 
 from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, CellGeometry
 from sqpd_core.data.objects import ShapeClass, shape_class_from_exponents
+from sqpd_core.geometry import pose_to_pos_quat, received_pose
 from sqpd_core.kinematics.franka import ARM_IDS, FrankaArm, arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
 from sqpd_core.planning.gripper import CollisionConfig, Scene, sweep_collision, table_collision
@@ -292,8 +293,10 @@ class GraspPlanner:
 
     def _executable(self, hand: np.ndarray) -> bool:
         """Whether the executor's grasp motion at ``hand`` plans from ``start_joints`` and
-        passes its safety envelope."""
-        motion = self._motion.grasp(hand, np.array(self.config.start_joints),
+        passes its safety envelope (``hand`` as the executor receives it in the goal message:
+        :func:`~sqpd_core.geometry.received_pose`)."""
+        motion = self._motion.grasp(received_pose(*pose_to_pos_quat(hand)),
+                                    np.array(self.config.start_joints),
                                     self.config.approach_distance,
                                     self._motion.config.lift_height)
         return (not isinstance(motion, PlanFailure) and self._envelope.check(motion.reach) is None

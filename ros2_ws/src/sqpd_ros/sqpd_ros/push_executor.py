@@ -59,7 +59,7 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, CellGeometry
-from sqpd_core.geometry import pose_from_pos_quat
+from sqpd_core.geometry import received_pose
 from sqpd_core.kinematics import ARM_IDS, arm_model
 from sqpd_core.planning.grasp import GraspConfig
 from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
@@ -381,7 +381,7 @@ class PushExecutor(Node):
                                                 goal.approach_distance, goal.lift_height)
         if error:
             raise _GoalError("goal", f"invalid goal: {error}")
-        hand = pose_from_pos_quat(position, quaternion / np.linalg.norm(quaternion))
+        hand = received_pose(position, quaternion)  # what the grasp check planned
         return (hand, goal.approach_distance or self._grasp_defaults[0],
                 goal.lift_height or self._grasp_defaults[1])
 
