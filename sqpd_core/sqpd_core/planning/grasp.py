@@ -43,7 +43,7 @@ import numpy as np
 from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, CellGeometry
 from sqpd_core.data.objects import ShapeClass, shape_class_from_exponents
 from sqpd_core.geometry import pose_to_pos_quat, received_pose
-from sqpd_core.kinematics.franka import ARM_IDS, FrankaArm, arm_model
+from sqpd_core.kinematics.franka import ARM_IDS, NUM_JOINTS, FrankaArm, arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
 from sqpd_core.planning.gripper import CollisionConfig, Scene, sweep_collision, table_collision
 from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
@@ -91,8 +91,9 @@ class GraspConfig:
             raise ValueError(f"kinds must be a non-empty tuple of GraspKind, got {self.kinds}")
         if self.arm_id not in ARM_IDS:
             raise ValueError(f"arm_id {self.arm_id!r} unknown; one of {', '.join(ARM_IDS)}")
-        if len(self.start_joints) != 7 or not all(map(math.isfinite, self.start_joints)):
-            raise ValueError(f"start_joints must be 7 finite angles [rad], "
+        if (len(self.start_joints) != NUM_JOINTS
+                or not all(map(math.isfinite, self.start_joints))):
+            raise ValueError(f"start_joints must be {NUM_JOINTS} finite angles [rad], "
                              f"got {self.start_joints}")
 
 
