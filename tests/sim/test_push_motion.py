@@ -128,6 +128,32 @@ def test_a_planned_grasp_lifts_a_small_box(world: SimWorld, planner: MotionPlann
     assert 0.08 < rise < 0.11
 
 
+@pytest.mark.parametrize("grasp", [False, True])
+def test_only_the_finger_pads_lift_a_heavy_box(world: SimWorld, planner: MotionPlanner,
+                                               grasp: bool) -> None:
+    """A top grasp across the 4 cm side of a 10 x 4 x 10 cm box (0.29 kg): with the push
+    contact's friction (0.1 x 0.4) the 20 N fingers cannot hold it, with the pads' (1.0 x 0.4,
+    ``set_gripper(grasp=True)``) it rises by about the lift height."""
+    box = ObjectSpec("box_heavy", ShapeClass.BOX, (0.10, 0.04, 0.10))
+    world.spawn_objects([box], make_pose(np.eye(3), [0.45, 0.0, TABLE_Z + 0.05])[None])
+    world.robot.reset_joints(CAPTURE, gripper_width=0.08)
+    world.step(round(0.5 / CELL.time_step))
+    start = world.object_poses()[0]
+    hand = np.eye(4)
+    hand[:3, :3] = np.diag([1.0, -1.0, -1.0])  # top-down, fingers along base y
+    hand[:3, 3] = start[:3, 3] + (0.0, 0.0, 0.05 - 0.02 + MotionConfig().gripper.tcp_offset)
+    motion = planner.grasp(hand, CAPTURE, 0.10, 0.10)
+    assert isinstance(motion, GraspMotion), motion
+    run(world, motion.reach)
+    world.robot.set_gripper(0.0, grasp=grasp)
+    world.step(round(1.0 / CELL.time_step))
+    assert 0.035 < world.robot.gripper_width() < 0.045  # stopped on the 4 cm side
+    run(world, motion.lift)
+    rise = world.object_poses()[0][2, 3] - start[2, 3]
+    print(f"grasp={grasp}: box lifted {rise * 1e3:.1f} mm")
+    assert (0.08 < rise < 0.11) if grasp else rise < 0.02
+
+
 @pytest.mark.slow
 def test_push_candidates_of_random_scenes_have_plans_where_the_sim_has(
         world: SimWorld, planner: MotionPlanner, envelope: SafetyEnvelope) -> None:

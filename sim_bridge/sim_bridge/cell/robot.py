@@ -113,6 +113,7 @@ class PandaRobot:
                 spinningFriction=config.finger_spinning_friction,
                 rollingFriction=config.finger_rolling_friction,
             )
+        self._pads = False  # the fingers touch with their pads (a grasp), else outer faces
         # The URDF frame of the base link; getBasePositionAndOrientation would give its COM.
         self._world_T_base = pose_from_pos_quat(config.base_position, config.base_orientation)
         self._base_T_world = invert_pose(self._world_T_base)
@@ -295,7 +296,7 @@ class PandaRobot:
         )
 
     # ---------------------------------------------------------------- gripper
-    def set_gripper(self, width: float) -> None:
+    def set_gripper(self, width: float, grasp: bool = False) -> None:
         """Command the gripper opening; both fingers move symmetrically (width/2 each).
 
         The fingers are position-controlled with ``gripper_force`` and ``gripper_max_speed``;
@@ -304,11 +305,20 @@ class PandaRobot:
 
         Args:
             width: target opening [m], in [0, 0.08].
+            grasp: True for a grasp: the fingers hold with their pads
+                (``finger_pad_lateral_friction``) until a command with False (a move, the
+                closed fingers of a push: ``finger_lateral_friction``).
 
         Raises:
             ValueError: width outside [0, 0.08] or not finite.
         """
         self._finger_target = self._check_width(width) / 2.0
+        if grasp != self._pads:
+            friction = (self._config.finger_pad_lateral_friction if grasp
+                        else self._config.finger_lateral_friction)
+            for link in self._fingers:
+                self._client.changeDynamics(self._body, link, lateralFriction=friction)
+            self._pads = grasp
         self._send_finger_commands()
 
     # ------------------------------------------------------------- trajectory

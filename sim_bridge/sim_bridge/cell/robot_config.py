@@ -75,6 +75,13 @@ class RobotConfig:
     finger_lateral_friction: float = 0.1
     finger_spinning_friction: float = 0.1
     finger_rolling_friction: float = 1e-4
+    #: Lateral friction of the fingers while they grasp (franka_gripper ``~/grasp``) [-]: a
+    #: grasp holds the object between the fingers' rubber pads, a push touches it with their
+    #: outer faces (``finger_lateral_friction``). PyBullet multiplies the two bodies'
+    #: coefficients: 1.0 x the objects' 0.4 grips with 0.4, the push value with 0.04, too
+    #: little for the 20 N fingers to lift a 0.2 kg box (measured: a 2 x 10 x 13 cm box of
+    #: the unknown set stayed on the table, with the pads it rose 10 cm).
+    finger_pad_lateral_friction: float = 1.0
     #: Tool tip offset along the hand z axis [m], see :data:`TOOL_TIP_OFFSET`.
     tool_offset: float = TOOL_TIP_OFFSET
     #: IK acceptance: tool-tip position residual [m] and orientation residual [rad].
@@ -124,6 +131,7 @@ class RobotConfig:
             self.finger_lateral_friction,
             self.finger_spinning_friction,
             self.finger_rolling_friction,
+            self.finger_pad_lateral_friction,
         )
         if not all(math.isfinite(f) and f >= 0.0 for f in frictions):
             raise ValueError(f"finger frictions must be finite and >= 0, got {frictions}")

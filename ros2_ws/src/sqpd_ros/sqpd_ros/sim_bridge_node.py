@@ -173,7 +173,8 @@ class SimBridge(Node):
         robot = self._world.robot
         for _ in range(self._steps_per_tick):
             if goal is not None:
-                robot.set_gripper(goal.motion.command(self._world.config.time_step))
+                robot.set_gripper(goal.motion.command(self._world.config.time_step),
+                                  grasp=goal.motion.grasp)
             self._world.step()
         if goal is not None:
             self._follow_gripper(goal)
@@ -200,7 +201,7 @@ class SimBridge(Node):
             self._end_gripper_goal(goal)
 
     def _end_gripper_goal(self, goal: _GripperGoal) -> None:
-        self._world.robot.set_gripper(goal.motion.hold_width)
+        self._world.robot.set_gripper(goal.motion.hold_width, grasp=goal.motion.grasp)
         self._gripper_goal = None
         goal.done.set_result(goal.motion.outcome)
 

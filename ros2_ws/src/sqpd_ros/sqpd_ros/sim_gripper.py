@@ -17,7 +17,8 @@ whether the goal is over. Pure Python (no rclpy), all times are simulation time 
 * Both abort at the deadline: the ramp's duration plus :data:`SETTLE_S`.
 
 The grip force is the simulated finger motors' (RobotConfig.gripper_force), not the goal's
-``force``, which only selects grasp over move.
+``force``, which selects grasp over move: a grasp holds with the finger pads' friction
+(RobotConfig.finger_pad_lateral_friction) until the next move.
 """
 
 from __future__ import annotations
