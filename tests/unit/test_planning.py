@@ -550,21 +550,25 @@ def test_mpc_keeps_a_box_off_the_table_edge(sqpdnet: DynamicsModel) -> None:
     assert reach[0.03] <= x1 - 0.03 + EDGE_TOLERANCE
 
 
-def test_no_grasp_puts_the_hand_above_the_workspace_box() -> None:
+def test_a_top_grasp_may_put_the_hand_above_the_workspace_box() -> None:
     """A 4 x 4 x 16 cm standing box: its top grasp has the tool tip 2 cm below the top (z =
-    0.383 m) and the hand origin 10.34 cm above (0.486 m), over the workspace top (0.435 m),
-    which the executor's envelope refuses. Only side grasps remain; with a taller workspace
-    the top grasp is valid again."""
+    0.383 m, inside the workspace box) and the hand origin 10.34 cm above (0.486 m, over the
+    box top at 0.435 m). The grasp is valid, and the executor's goal check takes it; with a
+    workspace 12 cm high the tool tip is outside and only side grasps remain."""
     objects = boxes([(0.45, 0.0)], [(0.02, 0.02, 0.08)])
     scene = scene_of(objects)
-    top_only = GraspPlanner(GraspConfig(kinds=(GraspKind.TOP,)))
-    assert top_only.best_grasps(scene, 0) == [None]
-    tall = CellGeometry(workspace_height=0.4)
-    choice = GraspPlanner(GraspConfig(kinds=(GraspKind.TOP,), cell=tall)).best_grasps(scene, 0)[0]
+    choice = GraspPlanner(GraspConfig(kinds=(GraspKind.TOP,))).best_grasps(scene, 0)[0]
     assert choice is not None and choice.hand[2, 3] > CELL.workspace_bounds[2][1]
-    side = GraspPlanner(GraspConfig()).best_grasps(scene, 0)[0]
+    position, quaternion = pose_to_pos_quat(choice.hand)
+    assert SafetyEnvelope(SafetyConfig()).grasp_goal_error(
+        position, quaternion, 0.05, 20.0, 0.0, 0.0) == ""
+    low = CellGeometry(workspace_height=0.12)
+    assert GraspPlanner(GraspConfig(kinds=(GraspKind.TOP,), cell=low)).best_grasps(
+        scene, 0) == [None]
+    side = GraspPlanner(GraspConfig(cell=low)).best_grasps(scene, 0)[0]
     assert side is not None and side.kind is GraspKind.SIDE
-    assert side.hand[2, 3] <= CELL.workspace_bounds[2][1]
+    assert "tool tip z" in SafetyEnvelope(SafetyConfig(cell=low)).grasp_goal_error(
+        position, quaternion, 0.05, 20.0, 0.0, 0.0)
 
 
 def test_mpc_samples_no_push_starting_outside_the_workspace() -> None:

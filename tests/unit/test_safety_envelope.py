@@ -296,13 +296,15 @@ def test_push_goal_check_accepts_the_workspace_corners(envelope: SafetyEnvelope)
 
 
 @pytest.mark.parametrize(("position", "quaternion", "width", "force", "words"), [
-    ((0.4, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0), 0.05, 10.0, ""),
+    ((0.4, 0.0, 0.4), (1.0, 0.0, 0.0, 0.0), 0.05, 10.0, ""),
+    ((0.4, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0), 0.05, 10.0, "tool tip z = 0.1966 m outside"),
     ((0.4, 0.0, 0.3), (1.0, 0.0, 0.0, 0.1), 0.05, 10.0, "unit quaternion"),
     ((0.4, math.nan, 0.3), (1.0, 0.0, 0.0, 0.0), 0.05, 10.0, "must be finite"),
     ((0.4, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0), 0.0, 10.0, "width must be in (0, 0.08]"),
     ((0.4, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0), 0.09, 10.0, "width must be in (0, 0.08]"),
     ((0.4, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0), 0.05, 0.0, "force must be > 0"),
-    ((0.4, 0.0, 0.6), (1.0, 0.0, 0.0, 0.0), 0.05, 10.0, "hand z = 0.6000 m outside"),
+    ((0.4, 0.0, 0.5), (1.0, 0.0, 0.0, 0.0), 0.05, 10.0, ""),  # hand above, tool tip in the box
+    ((0.4, 0.0, 0.6), (1.0, 0.0, 0.0, 0.0), 0.05, 10.0, "tool tip z = 0.4966 m outside"),
 ])
 def test_grasp_goal_check(envelope: SafetyEnvelope, position: tuple[float, ...],
                           quaternion: tuple[float, ...], width: float, force: float,

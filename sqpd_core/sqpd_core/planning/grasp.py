@@ -15,21 +15,20 @@ inside the top face (top-down) or the approached face (side).
 
 A candidate is valid (eq. 15) when the open gripper (``max_width``) is collision-free on its
 approach (a straight line of ``approach_distance`` along the hand z axis into the grasp) against
-every recognised object, the target included (the fingers straddle it, the palm stays above
-it), and the table (:mod:`sqpd_core.planning.gripper`), when the hand origin lies inside the
-workspace box (``cell``; the executor's safety envelope refuses any other grasp goal before
-planning, :meth:`~sqpd_core.planning.safety.SafetyEnvelope.grasp_goal_error`: a top grasp of an
-object taller than about 13 cm puts the hand above it), and when the hand pose has an inverse
+every recognised object, the target included (the fingers straddle it, the palm stays above it), and
+the table (:mod:`sqpd_core.planning.gripper`), when the tool tip lies inside the workspace box
+(``cell``; the executor's safety envelope refuses any other grasp goal before planning,
+:meth:`~sqpd_core.planning.safety.SafetyEnvelope.grasp_goal_error`; the hand may be above the box,
+as in a top grasp of an object taller than about 13 cm), and when the hand pose has an inverse
 kinematics solution within the arm's joint limits (:mod:`sqpd_core.kinematics.ik`). Eq. 14's
-terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise. A grasp to
-carry out (a task judged done, the grasp executed; ``best_grasps(..., executable=True)``) must
-also have the executed motion: :meth:`~sqpd_core.planning.trajectory.MotionPlanner.grasp` from
-``start_joints`` (the executor's home, where the arm rests between pushes), IK at every via point
-of approach, descent and lift, and both trajectories inside the executor's safety envelope
-(:class:`~sqpd_core.planning.safety.SafetyEnvelope`): what the push executor plans and checks
-before it moves. Checking the grasp pose and the first via point only let grasps through whose
-descent had no IK (the executor then refused them).
-"""
+terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise. A grasp to carry
+out (a task judged done, the grasp executed; ``best_grasps(..., executable=True)``) must also have
+the executed motion: :meth:`~sqpd_core.planning.trajectory.MotionPlanner.grasp` from
+``start_joints`` (the executor's home, where the arm rests between pushes), IK at every via point of
+approach, descent and lift, and both trajectories inside the executor's safety envelope
+(:class:`~sqpd_core.planning.safety.SafetyEnvelope`): what the push executor plans and checks before
+it moves. Checking the grasp pose and the first via point only let grasps through whose descent had
+no IK (the executor then refused them). """
 
 from __future__ import annotations
 
@@ -70,7 +69,7 @@ class GraspConfig:
     arm_id: str = "panda"  # the arm whose IK and joint limits decide feasibility
     ik: IKConfig = field(default_factory=IKConfig)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
-    cell: CellGeometry = field(default_factory=CellGeometry)  # the box hand origins stay in
+    cell: CellGeometry = field(default_factory=CellGeometry)  # the box tool tips stay in
     #: Joints an executed grasp starts from [rad]: the executor's home_joints.
     start_joints: tuple[float, ...] = DEFAULT_CAPTURE_JOINTS
 
@@ -195,7 +194,7 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, shape: ShapeClass,
 
 def grasp_collision(scene: Scene, hand: np.ndarray, config: GraspConfig) -> np.ndarray:
     """Whether grasps collide on their approach, open gripper, against every object and the table,
-    or put the hand origin outside the workspace box.
+    or put the tool tip outside the workspace box.
 
     Args:
         scene: K scenes, one per grasp.
@@ -207,7 +206,8 @@ def grasp_collision(scene: Scene, hand: np.ndarray, config: GraspConfig) -> np.n
     width = config.collision.gripper.max_width
     k_count = len(hand)
     hit = table_collision(hand, width, scene.table_z, config.collision)
-    hit |= ~_in_box(hand[:, :3, 3], config.cell)
+    tip = hand[:, :3, 3] + config.collision.gripper.tcp_offset * hand[:, :3, 2]
+    hit |= ~_in_box(tip, config.cell)
     approach = hand[:, :3, 2]
     everything = np.ones(scene.poses.shape[:2], dtype=bool)
     # The grasp pose alone first (cheap, rejects most in clutter), then the approach line.

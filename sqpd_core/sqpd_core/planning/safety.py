@@ -32,8 +32,8 @@ when the smaller margin at its two ends exceeds half of that bound; otherwise it
 four, down to a bound of ``guard``, where a path still that close to a wall is refused.
 
 The goal checks (:meth:`SafetyEnvelope.push_goal_error`, :meth:`grasp_goal_error`) refuse
-requests before any planning: non-finite numbers, a push start or grasp outside the workspace
-box, a push distance outside (0, ``max_push_distance``].
+requests before any planning: non-finite numbers, a push start or a grasp's tool tip outside the
+workspace box, a push distance outside (0, ``max_push_distance``].
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sqpd_core.cell import CellGeometry
+from sqpd_core.geometry import received_pose
 from sqpd_core.kinematics.franka import ARM_IDS, NUM_JOINTS, arm_model
 from sqpd_core.planning.gripper import GripperModel
 from sqpd_core.planning.trajectory import (
@@ -297,9 +298,11 @@ class SafetyEnvelope:
     def grasp_goal_error(self, position: np.ndarray, quaternion: np.ndarray, width: float,
                          force: float, approach_distance: float, lift_height: float) -> str:
         """'' or why a grasp request is refused before planning: non-finite numbers, a
-        quaternion (x, y, z, w) off unit norm by more than 1e-3, a hand position (3,) [m]
-        outside the workspace box, a width [m] outside (0, max_width], force <= 0 [N],
-        negative approach or lift [m] (0 selects the default)."""
+        quaternion (x, y, z, w) off unit norm by more than 1e-3, a tool tip (the hand
+        position (3,) [m] + ``tcp_offset`` along hand z: the point grasped) outside the
+        workspace box, a width [m] outside (0, max_width], force <= 0 [N], negative approach
+        or lift [m] (0 selects the default). The hand itself may be above the box (a top
+        grasp of a tall object); rule 5 bounds the whole motion."""
         values = np.concatenate([np.ravel(position), np.ravel(quaternion),
                                  [width, force, approach_distance, lift_height]])
         if values.shape != (11,) or not np.all(np.isfinite(values)):
@@ -316,5 +319,7 @@ class SafetyEnvelope:
         if approach_distance < 0.0 or lift_height < 0.0:
             return (f"approach_distance and lift_height must be >= 0 m, got "
                     f"{approach_distance}, {lift_height}")
-        outside = self._outside_workspace(np.asarray(position, dtype=np.float64))
-        return f"hand {outside}" if outside else ""
+        hand = received_pose(np.asarray(position, dtype=np.float64), quaternion)
+        tip = hand[:3, 3] + self.config.gripper.tcp_offset * hand[:3, 2]
+        outside = self._outside_workspace(tip)
+        return f"tool tip {outside}" if outside else ""

@@ -10,10 +10,11 @@ gripper on ``gripper_action`` (sqpd_interfaces/action/MoveGripper).
 
 Refusals: every goal is accepted; one that cannot run is aborted at once, before anything is
 sent, with the reason in the result's ``message`` (and one log line per kind of reason per
-``refusal_log_period``): a malformed goal (non-finite numbers, a start or grasp outside the
-workspace, a distance outside (0, max_push_distance], width / force out of range), another goal
-still running (``busy``), no fresh ``/joint_states`` (older than ``max_joint_state_age``), no
-IK plan, a trajectory the envelope refuses, the gripper server missing. The node keeps serving.
+``refusal_log_period``): a malformed goal (non-finite numbers, a start or a grasp's tool tip
+outside the workspace, a distance outside (0, max_push_distance], width / force out of range),
+another goal still running (``busy``), no fresh ``/joint_states`` (older than
+``max_joint_state_age``), no IK plan, a trajectory the envelope refuses, the gripper server
+missing. The node keeps serving.
 
 Execution: a push closes the gripper (a plain move to 0, if open), then sends one trajectory
 (approach, descend, push, retreat, return to ``home_joints`` if ``return_home``). A grasp opens
