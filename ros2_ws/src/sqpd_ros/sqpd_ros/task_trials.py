@@ -83,8 +83,9 @@ INTERACTIVE_GOAL = (0.3, 0.0)
 DEFAULT_OBJECTS = {"moving": 3, "singulation": 3, "interactive_moving": 3,
                    "grasping_clutter": 4, "grasping_large": 3}
 #: Scene draws per trial before it is given up (a grasping trial's target must be graspable
-#: alone but not in the scene: grasping_large, seed 0, took 1 to 134 draws of 3 objects).
-MAX_DRAWS = 200
+#: alone but not in the scene: grasping_large, seed 0, trial 5 took 327 draws of 3 objects,
+#: 131 of them with the target graspable already, since top grasps of tall objects count).
+MAX_DRAWS = 1000
 #: Seed offset between the draws of one trial.
 DRAW_SEED_STEP = 1000
 #: Rise of the true target's centre a grasping success needs [m]: half the executed lift.
