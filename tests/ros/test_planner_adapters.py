@@ -258,6 +258,22 @@ def test_trials_judge_the_object_the_planner_took_as_its_target() -> None:
     assert _planner_target(truth, [], true) is truth
 
 
+def test_the_report_counts_successes_whose_task_held_from_the_start() -> None:
+    """Three grasping trials: a success after pushes, a success on a planner's target that was
+    graspable from the start, a failure; the report counts the second apart."""
+    from sqpd_ros.task_trials import STEP_TIMES, TrialConfig, summarize
+
+    step = {**dict.fromkeys(STEP_TIMES, 10.0), "perception_error_cm": 0.5,
+            "prediction_error_cm": 1.0}
+    records = [{"success": success, "task_held_at_start": held, "steps": steps,
+                "failure": None if success else "max_steps", "reason": "done",
+                "wall_s": 30.0, "real_time_factor": 2.0, "step_records": [step] * steps}
+               for success, held, steps in [(True, False, 3), (True, True, 0), (False, False, 10)]]
+    report = summarize(TrialConfig(task="grasping_clutter"), records)
+    assert (report["successes"], report["successes_held_at_start"]) == (2, 1)
+    assert report["failures"] == {"max_steps": 1}
+
+
 def test_grasping_trials_draw_targets_that_pushes_can_free() -> None:
     """A grasping trial's scene is kept only where its target, alone, has an executable grasp:
     a 6 cm cylinder walled in by four 10 cm boxes is (the task does not hold yet, pushes can

@@ -16,7 +16,10 @@ is judged on ``/sim/object_poses`` after the run (never on the recognised state)
 paper's criteria (:func:`sqpd_core.planning.costs.task_done` on the true shapes and poses):
 
 - the target (grasping, interactive moving) is the true object matched to the one the planner
-  took as its target (the task's rule on its first observation; the rules tie on true shapes);
+  took as its target (the task's rule on its first observation; the rules tie on true shapes).
+  The scene rule above checked the rule's target on the true shapes, so the planner's target
+  may be one for which the task held from the start: ``task_held_at_start`` per trial, and
+  ``successes_held_at_start`` counts the successes that needed no push;
 - success = the planner stopped with ``done`` AND the task holds in the true state;
 - grasping: the planner executes the grasp it found (mpc_planner's ``execute_grasp``), so the
   task is judged on the true state before the grasp, after the last push (the paper's
@@ -434,9 +437,12 @@ def _trial(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
     by_shape = truth.task.target
     truth = _planner_target(truth, first or result.final_objects, before)
     failure, holds, lift = _judge(truth, result.reason, last_push, final, cell, grasp)
+    # The scene rule judged the rule's target on the true shapes; the planner's may be another.
+    held_at_start = _done(truth, before, cell, grasp)
     return {"trial": trial, "seed": seed, "object_set": object_set, "success": failure is None,
             "failure": failure, "reason": result.reason, "message": result.message,
             "status": status, "steps": int(result.steps), "true_task_holds": bool(holds),
+            "task_held_at_start": bool(held_at_start),
             "target_lift_m": None if lift is None else round(lift, 4),
             "wall_s": wall_s, "sim_s": sim_end - sim0,
             "real_time_factor": (sim_end - sim0) / wall_s if wall_s > 0 else None,
@@ -507,6 +513,8 @@ def summarize(config: TrialConfig, records: list[dict]) -> dict:
     return {
         "task": config.task, "planner": config.planner, "trials": len(records),
         "successes": successes, "success_rate": successes / len(records),
+        "successes_held_at_start": sum(r["success"] and r["task_held_at_start"]
+                                       for r in records),
         "mean_steps": float(np.mean([r["steps"] for r in records])),
         "mean_steps_successful": (float(np.mean([r["steps"] for r in records if r["success"]]))
                                   if successes else None),
