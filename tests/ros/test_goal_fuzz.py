@@ -18,6 +18,7 @@ from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from sqpd_core.cell import CellGeometry
+from sqpd_core.geometry import received_pose
 from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
 from sqpd_interfaces.action import RunTask
 from sqpd_ros.task_goal import MAX_TAU, TASK_KINDS, GoalError, GoalLimits, parse_goal
@@ -28,6 +29,7 @@ CELL = CellGeometry()
 LIMITS = GoalLimits()
 ENVELOPE = SafetyEnvelope(SafetyConfig())
 (X0, X1), (Y0, Y1), (Z0, Z1) = CELL.workspace_bounds
+TCP = ENVELOPE.config.gripper.tcp_offset  # the tool tip along hand z [m]
 #: Examples per interface (the counts reported in the README).
 RUN_TASK_GOALS = 1500
 PUSH_GOALS = 1500
@@ -90,7 +92,7 @@ def test_push_goals_are_refused_or_within_the_envelope(x, y, z, yaw, distance) -
 
 
 @settings(max_examples=GRASP_GOALS, deadline=None, database=None)
-@given(st.tuples(mostly(X0, X1), mostly(Y0, Y1), mostly(Z0, Z1)),
+@given(st.tuples(mostly(X0, X1), mostly(Y0, Y1), mostly(Z0, Z1 + TCP)),
        st.one_of(st.tuples(numbers, numbers, numbers, numbers),
                  st.just((0.0, 0.0, 0.0, 1.0)), st.just((1.0, 0.0, 0.0, 0.0))),
        mostly(0.0, 0.09), mostly(0.0, 70.0), mostly(0.0, 0.2), mostly(0.0, 0.2))
@@ -104,6 +106,7 @@ def test_grasp_goals_are_refused_or_within_every_rule(position, quaternion, widt
         values = (*position, *quaternion, width, force, approach, lift)
         assert all(math.isfinite(v) for v in values)
         assert abs(np.linalg.norm(quaternion) - 1.0) <= 1e-3
-        x, y, z = position
+        hand = received_pose(np.array(position), np.array(quaternion))
+        x, y, z = hand[:3, 3] + TCP * hand[:3, 2]  # the tool tip, the point grasped
         assert X0 <= x <= X1 and Y0 <= y <= Y1 and Z0 <= z <= Z1
         assert width > 0 and force > 0 and approach >= 0 and lift >= 0
