@@ -29,6 +29,13 @@ def _children(pid: int) -> list[int]:
     return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
 
 
+def _sigint_by_default() -> None:
+    """In the child before exec: SIGINT to its default, so that Python installs its Ctrl-C
+    handler even where this test runs with SIGINT ignored (a background job of a script
+    inherits it ignored, see the README)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -45,7 +52,8 @@ def test_sqpd_task_stops_its_nodes_on_a_signal(tmp_path: Path, sig: signal.Signa
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}  # its own domain
     proc = subprocess.Popen([sqpd, "task", "singulation", "--trials", "2", "--planner", "random",
                              "--run-dir", str(run_dir), "--json", str(report)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+                            preexec_fn=_sigint_by_default)
     try:
         planner_log = run_dir / "mpc_planner.log"
         deadline = time.monotonic() + UP_TIMEOUT
