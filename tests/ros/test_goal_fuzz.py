@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 from sqpd_core.cell import CellGeometry
 from sqpd_core.geometry import received_pose
+from sqpd_core.planning.costs import TaskKind
 from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
 from sqpd_interfaces.action import RunTask
 from sqpd_ros.task_goal import MAX_TAU, TASK_KINDS, GoalError, GoalLimits, parse_goal
@@ -55,6 +56,8 @@ def run_task_goals(draw) -> RunTask.Goal:
                            max_size=3))
     return RunTask.Goal(task=task, goal_positions=[Point(x=x, y=y, z=z) for x, y, z in points],
                         target_ids=draw(st.lists(uint32, max_size=4)),
+                        target_positions=[Point(x=x, y=y) for x, y in draw(st.lists(
+                            st.tuples(mostly(X0, X1), mostly(Y0, Y1)), max_size=2))],
                         tau=draw(mostly(0.0, 0.6)),
                         max_steps=draw(uint32), num_samples=draw(uint32), horizon=draw(uint32))
 
@@ -77,6 +80,10 @@ def test_run_task_goals_are_refused_or_within_every_rule(goal: RunTask.Goal) -> 
     assert 0 <= spec.horizon <= LIMITS.max_horizon
     assert 0 < spec.tau <= MAX_TAU
     assert len(set(spec.target_ids)) == len(spec.target_ids)
+    if spec.target_xy is not None:
+        x, y = spec.target_xy
+        assert math.isfinite(x) and X0 <= x <= X1 and math.isfinite(y) and Y0 <= y <= Y1
+        assert not spec.target_ids and spec.kind not in (TaskKind.MOVING, TaskKind.SINGULATION)
 
 
 @settings(max_examples=PUSH_GOALS, deadline=None, database=None)

@@ -60,7 +60,9 @@ def test_malformed_goals_are_refused_with_a_reason(launch, ros) -> None:
             "must be finite"),
            (RunTask.Goal(task="moving", goal_positions=[Point(x=0.4, y=0.0)],
                          target_ids=[0, 1]), "2 target_ids for 1 goal positions"),
-           (RunTask.Goal(task="singulation", max_steps=100000), "exceeds the planner's limit")]
+           (RunTask.Goal(task="singulation", max_steps=100000), "exceeds the planner's limit"),
+           (RunTask.Goal(task="grasping_large", target_ids=[0],
+                         target_positions=[Point(x=0.4, y=0.0)]), "not both")]
     for goal, words in bad:
         answer = _result(ros, _send(ros, client, goal), 30.0)
         assert answer.status == GoalStatus.STATUS_ABORTED

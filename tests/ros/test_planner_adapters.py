@@ -22,7 +22,14 @@ from sqpd_interfaces.action import RunTask
 from sqpd_interfaces.srv import PredictPush
 from sqpd_ros.conversions import superquadric_arrays
 from sqpd_ros.service_dynamics import DynamicsUnavailableError, ServiceDynamics
-from sqpd_ros.task_goal import GoalError, GoalLimits, associate, build_task, parse_goal
+from sqpd_ros.task_goal import (
+    GoalError,
+    GoalLimits,
+    TargetNotFoundError,
+    associate,
+    build_task,
+    parse_goal,
+)
 
 CELL = CellGeometry()
 
@@ -152,6 +159,17 @@ def _goal(**fields) -> RunTask.Goal:
     (_goal(task="singulation", horizon=6), "horizon = 6 exceeds"),
     (_goal(task="moving", goal_positions=[Point(x=0.4), Point(x=0.5)], target_ids=[3, 3]),
      "repeat"),
+    (_goal(task="singulation", target_positions=[Point(x=0.4)]), "takes no target_positions"),
+    (_goal(task="moving", goal_positions=[Point(x=0.4)], target_positions=[Point(x=0.4)]),
+     "takes no target_positions"),
+    (_goal(task="grasping_large", target_positions=[Point(x=0.4), Point(x=0.5)]),
+     "got 2 target_positions"),
+    (_goal(task="grasping_clutter", target_ids=[1], target_positions=[Point(x=0.4)]),
+     "not both"),
+    (_goal(task="grasping_clutter", target_positions=[Point(x=0.4, y=float("nan"))]),
+     "must be finite and inside"),
+    (_goal(task="interactive_moving", goal_positions=[Point(x=0.3)],
+           target_positions=[Point(x=0.9)]), "must be finite and inside"),
 ])
 def test_malformed_goals_are_refused_with_a_reason(goal: RunTask.Goal, words: str) -> None:
     with pytest.raises(GoalError, match=words):
@@ -163,23 +181,31 @@ def test_goals_become_core_tasks() -> None:
     scene = _scene()
     spec = parse_goal(_goal(task="singulation"), GoalLimits(), CELL)
     assert (spec.max_steps, spec.num_samples, spec.tau) == (10, 100, 0.20)
-    task, order = build_task(spec, ids, scene.sizes, scene.e2)
+    xy = scene.poses[:, :2, 3]
+    task, order = build_task(spec, ids, xy, scene.sizes, scene.e2)
     assert task == Task(TaskKind.SINGULATION) and order.tolist() == [0, 1, 2]
     labelled = _goal(task="moving", goal_positions=[Point(x=0.3), Point(x=0.4), Point(x=0.5)],
                      target_ids=[9, 4, 7])
-    task, order = build_task(parse_goal(labelled, GoalLimits(), CELL), ids, scene.sizes,
+    task, order = build_task(parse_goal(labelled, GoalLimits(), CELL), ids, xy, scene.sizes,
                              scene.e2)
     assert task.labelled and order.tolist() == [2, 0, 1]  # goal i belongs to tracked object i
     with pytest.raises(GoalError, match="not among the observed ids"):
         build_task(parse_goal(_goal(task="grasping_large", target_ids=[5]), GoalLimits(), CELL),
-                   ids, scene.sizes, scene.e2)
+                   ids, xy, scene.sizes, scene.e2)
     defaults = {"interactive_moving": int(np.argmin(np.prod(scene.sizes, axis=1))),
                 "grasping_large": int(np.argmax(np.prod(scene.sizes, axis=1))),
                 "grasping_clutter": 2}  # the only cylinder
     for name, target in defaults.items():
         points = [Point(x=0.3)] if name == "interactive_moving" else []
         spec = parse_goal(_goal(task=name, goal_positions=points), GoalLimits(), CELL)
-        assert build_task(spec, ids, scene.sizes, scene.e2)[0].target == target, name
+        assert build_task(spec, ids, xy, scene.sizes, scene.e2)[0].target == target, name
+    # By position: the object nearest it (a few cm off is recognition error), whatever the rule.
+    near = _goal(task="grasping_clutter", target_positions=[Point(x=0.375, y=-0.01)])
+    task, order = build_task(parse_goal(near, GoalLimits(), CELL), ids, xy, scene.sizes, scene.e2)
+    assert task.target == 0 and order.tolist() == [0, 1, 2]
+    far = _goal(task="grasping_clutter", target_positions=[Point(x=0.30, y=0.15)])
+    with pytest.raises(TargetNotFoundError, match="no observed object within 0.05 m"):
+        build_task(parse_goal(far, GoalLimits(), CELL), ids, xy, scene.sizes, scene.e2)
 
 
 def test_association_keeps_identities_through_a_push() -> None:
@@ -229,15 +255,14 @@ def test_a_task_with_a_target_follows_it_through_a_changed_object_count() -> Non
     assert singulation.match(split_xy, split_sizes)[0].tolist() == [0, 1, 2, 3]
 
 
-def test_trials_judge_the_object_the_planner_took_as_its_target() -> None:
+def test_trials_name_the_target_the_scene_rule_checked() -> None:
     """Grasping in clutter, two true cylinders (e2 = 1 both: the shape rule picks the first, true
-    index 0). Recognition lists the objects in another order and sees the second cylinder (true
-    index 2) as the more cylinder-like: the trial judges true object 2, the planner's target;
-    moving and singulation keep their task as it is."""
-    from dataclasses import replace
-
+    index 0, and the scene rule checked that one). Recognition lists the objects in another
+    order and sees the second cylinder (true index 2) as the more cylinder-like, so the rule on
+    the recognised shapes would take it; the trial's goal names true object 0 by its centre and
+    the planner takes the recognised object there. Moving and singulation name no target."""
     from sqpd_interfaces.msg import Superquadric
-    from sqpd_ros.task_trials import _planner_target, _Truth
+    from sqpd_ros.task_trials import TrialConfig, _goal, _Truth
 
     true = se2_pose(np.array([0.35, 0.45, 0.50]), np.array([0.0, 0.1, -0.1]), np.zeros(3))
     sizes = np.array([[0.03, 0.03, 0.05], [0.03, 0.04, 0.03], [0.03, 0.03, 0.06]])
@@ -250,27 +275,32 @@ def test_trials_judge_the_object_the_planner_took_as_its_target() -> None:
         m.pose.position.y = float(true[i, 1, 3]) - 0.003
         m.pose.orientation.w = 1.0
         observed.append(m)
-    judged = _planner_target(truth, observed, true)
-    assert judged.task.target == 2 and judged.task.kind is TaskKind.GRASP_CLUTTER
-    assert judged.sizes is truth.sizes
-    singulation = replace(truth, task=Task(TaskKind.SINGULATION))
-    assert _planner_target(singulation, observed, true) is singulation
-    assert _planner_target(truth, [], true) is truth
+    goal = _goal(TrialConfig(task="grasping_clutter"), truth, true)
+    assert [(p.x, p.y) for p in goal.target_positions] == [(0.35, 0.0)]
+    a = superquadric_arrays(observed)
+    task, _ = build_task(parse_goal(goal, GoalLimits(), CELL), a["ids"], a["positions"][:, :2],
+                         a["sizes"], a["e2"])
+    assert task.target == 2  # the recognised object at true object 0, not the rule's pick (0)
+    for name, task in (("singulation", Task(TaskKind.SINGULATION)),
+                       ("moving", Task(TaskKind.MOVING, goals=((0.4, -0.1),)))):
+        goal = _goal(TrialConfig(task=name), _Truth(sizes, truth.e1, truth.e2, task), true)
+        assert not goal.target_positions
 
 
-def test_the_report_counts_successes_whose_task_held_from_the_start() -> None:
-    """Three grasping trials: a success after pushes, a success on a planner's target that was
-    graspable from the start, a failure; the report counts the second apart."""
+def test_the_report_counts_successes_and_their_steps() -> None:
+    """Three grasping trials, two successes (3 and 1 pushes) and a failure: the report counts
+    them and averages the steps of the successes apart."""
     from sqpd_ros.task_trials import STEP_TIMES, TrialConfig, summarize
 
     step = {**dict.fromkeys(STEP_TIMES, 10.0), "perception_error_cm": 0.5,
             "prediction_error_cm": 1.0}
-    records = [{"success": success, "task_held_at_start": held, "steps": steps,
+    records = [{"success": success, "steps": steps,
                 "failure": None if success else "max_steps", "reason": "done",
                 "wall_s": 30.0, "real_time_factor": 2.0, "step_records": [step] * steps}
-               for success, held, steps in [(True, False, 3), (True, True, 0), (False, False, 10)]]
+               for success, steps in [(True, 3), (True, 1), (False, 10)]]
     report = summarize(TrialConfig(task="grasping_clutter"), records)
-    assert (report["successes"], report["successes_held_at_start"]) == (2, 1)
+    assert (report["successes"], report["success_rate"]) == (2, 2 / 3)
+    assert (report["mean_steps"], report["mean_steps_successful"]) == (14 / 3, 2.0)
     assert report["failures"] == {"max_steps": 1}
 
 
@@ -345,10 +375,12 @@ def test_grasping_trials_are_judged_before_the_grasp_and_on_the_lift() -> None:
 def test_trial_goals_carry_the_horizon_and_bad_settings_are_refused() -> None:
     """``sqpd task --horizon H`` reaches RunTask.horizon (0 = the task's); a negative horizon is
     refused before anything starts."""
-    from sqpd_ros.task_trials import TrialConfig, _goal
+    from sqpd_ros.task_trials import MOVING_GOALS, TrialConfig, _goal, _Truth
 
-    assert _goal(TrialConfig(task="moving")).horizon == 0
-    goal = _goal(TrialConfig(task="moving", horizon=2, num_samples=300))
+    scene = _scene()
+    truth = _Truth(scene.sizes, scene.e1, scene.e2, Task(TaskKind.MOVING, goals=MOVING_GOALS))
+    assert _goal(TrialConfig(task="moving"), truth, scene.poses).horizon == 0
+    goal = _goal(TrialConfig(task="moving", horizon=2, num_samples=300), truth, scene.poses)
     assert (goal.horizon, goal.num_samples, len(goal.goal_positions)) == (2, 300, 3)
     assert parse_goal(goal, GoalLimits(), CELL).horizon == 2
     with pytest.raises(ValueError, match="horizon must be >= 0"):

@@ -14,7 +14,9 @@ reason). Then, up to ``max_steps`` pushes:
    plan on it as it is (objects pushed together and seen as one may come apart again) but never
    count it as done, and in those that need the target's only (grasping, interactive moving),
    which plan on it where :func:`~sqpd_ros.task_goal.find_target` finds the target in it; an
-   object centre outside the workspace -> ``object_left_workspace``;
+   object centre outside the workspace -> ``object_left_workspace``; a goal that names its
+   target by ``target_positions`` where the first observation has no object there ->
+   ``target_not_found``;
 2. ``task_done`` on the observed state -> ``done`` (grasping: then the grasp of
    :class:`~sqpd_core.planning.grasp.GraspPlanner` is executed on ``/sqpd/execute_grasp``;
    where the executor refused it before anything moved (no IK along the descent, the safety
@@ -94,6 +96,7 @@ from sqpd_ros.task_goal import (
     GoalError,
     GoalLimits,
     GoalSpec,
+    TargetNotFoundError,
     associate,
     build_task,
     find_target,
@@ -403,7 +406,10 @@ class MPCPlanner(Node):
         a = superquadric_arrays(msg.objects)
         if tracked is None:
             try:
-                task, order = build_task(spec, a["ids"], a["sizes"], a["e2"])
+                task, order = build_task(spec, a["ids"], a["positions"][:, :2], a["sizes"],
+                                         a["e2"])
+            except TargetNotFoundError as err:
+                raise _RunEnded("target_not_found", str(err)) from None
             except GoalError as err:
                 raise _RunEnded("invalid_goal", str(err)) from None
             tracked = _Tracked(task, len(order), a["positions"][order, :2],

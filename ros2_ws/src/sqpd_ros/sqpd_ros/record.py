@@ -126,7 +126,7 @@ def record(config: RecordConfig, progress: bool = True) -> dict:
                             frame_id=arm_model("panda").base_frame)  # the sim's arm
             recorder.write(SCENE_TRUTH_TOPIC, _truth_msg(header, before, truth.sizes,
                                                          truth.e1, truth.e2))
-            _run_goal(client, scene, before)
+            _run_goal(client, scene, truth, before)
             client.spin_until(lambda: False, 0.5)  # the last executed push's message
             bar.update(min(recorder.counts[EXECUTED_TOPIC], config.pushes) - bar.n)
             scenes += 1

@@ -6,20 +6,22 @@ the sqpd_core :class:`~sqpd_core.planning.costs.Task` once the first observation
 :func:`associate` keeps the objects' identities from one observation to the next.
 
 Object identity: recognition numbers its objects anew in every cloud, so ``Superquadric.id``
-only names an object within one message. The planner's *tracked order* is the order of the
-first observation of a goal (moving with ``target_ids``: the targets first, in goal order);
-``target_ids`` are ids of that first observation. Every later observation is put in tracked
-order by the Hungarian assignment (minimum summed squared xy distance) between its objects and
-where the previous step's prediction put the tracked objects (the chosen push's predicted
-poses; the observed ones for a planner without a model). An observation with another number of
-objects than the last one cannot be put in tracked order (an object fell off, or segmentation
-merged or split objects). The tasks with one target and no other identities (grasping,
-interactive moving) then only need the target: :func:`find_target` takes the observed object
-nearest to where the target is expected, within ``TARGET_GATE_XY`` of it and with every sorted
-half-extent within ``TARGET_GATE_SIZE`` of the target's at the start (a target merged with a
-neighbour, or split, is not taken), and the other objects keep their observed order. Where no
-object passes, or the task needs every identity (moving with target_ids), the planner waits
-for the next observation.
+only names an object within one message. The planner's *tracked order* is the order of the first
+observation of a goal (moving with ``target_ids``: the targets first, in goal order);
+``target_ids`` are ids of that first observation; a ``target_positions`` entry names the target
+by where it lies instead (:func:`locate_target`: the observed object nearest it, within
+``TARGET_GATE_XY``), which stays valid from one cloud to the next. Every later observation is
+put in tracked order by the Hungarian assignment (minimum summed squared xy distance) between
+its objects and where the previous step's prediction put the tracked objects (the chosen push's
+predicted poses; the observed ones for a planner without a model). An observation with another
+number of objects than the last one cannot be put in tracked order (an object fell off, or
+segmentation merged or split objects). The tasks with one target and no other identities
+(grasping, interactive moving) then only need the target: :func:`find_target` takes the observed
+object nearest to where the target is expected, within ``TARGET_GATE_XY`` of it and with every
+sorted half-extent within ``TARGET_GATE_SIZE`` of the target's at the start (a target merged
+with a neighbour, or split, is not taken), and the other objects keep their observed order.
+Where no object passes, or the task needs every identity (moving with target_ids), the planner
+waits for the next observation.
 """
 
 from __future__ import annotations
@@ -53,6 +55,10 @@ class GoalError(ValueError):
     """A RunTask goal the planner refuses; ``str(error)`` is the reason."""
 
 
+class TargetNotFoundError(GoalError):
+    """No object of the first observation lies where the goal's ``target_positions`` says."""
+
+
 @dataclass(frozen=True)
 class GoalLimits:
     """What the planner accepts and its defaults for the 0 fields of a goal."""
@@ -80,13 +86,15 @@ class GoalSpec:
 
     Attributes:
         kind: the task. goals: xy goals [m], base frame. target_ids: ids in the first
-        observation (empty = the task's default). tau: singulation distance [m].
+        observation (empty = the task's default). target_xy: where the target lies, xy [m],
+        base frame (None = target_ids or the task's default). tau: singulation distance [m].
         max_steps: pushes before the trial fails. num_samples: K. horizon: H (0 = the task's).
     """
 
     kind: TaskKind
     goals: tuple[tuple[float, float], ...]
     target_ids: tuple[int, ...]
+    target_xy: tuple[float, float] | None
     tau: float
     max_steps: int
     num_samples: int
@@ -99,7 +107,9 @@ def parse_goal(goal: RunTask.Goal, limits: GoalLimits, cell: CellGeometry) -> Go
     Raises:
         GoalError: an unknown task; goals that are not finite, outside the workspace footprint,
             missing or not wanted by the task; target_ids repeated or not matching the goals;
-            tau, max_steps, num_samples or horizon out of range.
+            target_positions not finite, outside the workspace footprint, more than one, with
+            target_ids or for a task without a target; tau, max_steps, num_samples or horizon
+            out of range.
     """
     if goal.task not in TASK_KINDS:
         raise GoalError(f"task {goal.task!r} unknown; one of {', '.join(TASK_KINDS)}")
@@ -121,6 +131,7 @@ def parse_goal(goal: RunTask.Goal, limits: GoalLimits, cell: CellGeometry) -> Go
         raise GoalError(f"interactive_moving needs exactly one goal position, got {len(goals)}")
     targets = tuple(int(i) for i in goal.target_ids)
     _check_targets(goal.task, kind, targets, len(goals))
+    target_xy = _target_xy(goal, kind, bool(targets), cell)
     tau = float(goal.tau)
     if kind is TaskKind.SINGULATION:
         if not (math.isfinite(tau) and 0.0 <= tau <= MAX_TAU):
@@ -132,7 +143,8 @@ def parse_goal(goal: RunTask.Goal, limits: GoalLimits, cell: CellGeometry) -> Go
                              ("horizon", goal.horizon, limits.max_horizon)):
         if value > top:
             raise GoalError(f"{name} = {value} exceeds the planner's limit of {top}")
-    return GoalSpec(kind=kind, goals=goals, target_ids=targets, tau=tau or Task.tau,
+    return GoalSpec(kind=kind, goals=goals, target_ids=targets, target_xy=target_xy,
+                    tau=tau or Task.tau,
                     max_steps=goal.max_steps or limits.default_steps,
                     num_samples=goal.num_samples or limits.default_samples,
                     horizon=int(goal.horizon))
@@ -151,6 +163,46 @@ def _check_targets(name: str, kind: TaskKind, targets: tuple[int, ...], num_goal
         raise GoalError(f"{name} has one target object, got target_ids {list(targets)}")
 
 
+def _target_xy(goal: RunTask.Goal, kind: TaskKind, has_ids: bool,
+               cell: CellGeometry) -> tuple[float, float] | None:
+    """The checked ``target_positions`` entry of a goal, or None (see :func:`parse_goal`)."""
+    points = goal.target_positions
+    if not points:
+        return None
+    if kind in (TaskKind.MOVING, TaskKind.SINGULATION):
+        raise GoalError(f"{goal.task} takes no target_positions (moving names its objects with "
+                        "target_ids)")
+    if len(points) > 1:
+        raise GoalError(f"{goal.task} has one target object, got {len(points)} target_positions")
+    if has_ids:
+        raise GoalError("give the target by target_ids or by target_positions, not both")
+    x, y = float(points[0].x), float(points[0].y)
+    (x0, x1), (y0, y1), _ = cell.workspace_bounds
+    if not (math.isfinite(x) and math.isfinite(y) and x0 <= x <= x1 and y0 <= y <= y1):
+        raise GoalError(f"target position ({x}, {y}) m must be finite and inside the workspace "
+                        f"x in [{x0:.3f}, {x1:.3f}], y in [{y0:.3f}, {y1:.3f}]")
+    return x, y
+
+
+def locate_target(observed_xy: np.ndarray, target_xy: tuple[float, float]) -> int:
+    """The observed object a goal's target position names: the nearest to it.
+
+    Args:
+        observed_xy: (N, 2) float64 centres of the first observation [m], base frame.
+        target_xy: where the target lies [m], base frame.
+
+    Raises:
+        TargetNotFoundError: the nearest centre is farther than ``TARGET_GATE_XY`` from it.
+    """
+    distance = np.linalg.norm(observed_xy - np.asarray(target_xy), axis=-1)
+    nearest = int(np.argmin(distance))
+    if distance[nearest] > TARGET_GATE_XY:
+        raise TargetNotFoundError(f"no observed object within {TARGET_GATE_XY} m of the target "
+                             f"position ({target_xy[0]:.3f}, {target_xy[1]:.3f}) m; the "
+                             f"nearest centre is {distance[nearest]:.3f} m from it")
+    return nearest
+
+
 def default_target(kind: TaskKind, sizes: np.ndarray, e2: np.ndarray) -> int:
     """The target of a task without target_ids, from the observed shapes (N, 3) / (N,):
     interactive moving the smallest object, grasping a large object the largest (volume of the
@@ -165,13 +217,14 @@ def default_target(kind: TaskKind, sizes: np.ndarray, e2: np.ndarray) -> int:
     return 0
 
 
-def build_task(spec: GoalSpec, ids: np.ndarray, sizes: np.ndarray,
+def build_task(spec: GoalSpec, ids: np.ndarray, xy: np.ndarray, sizes: np.ndarray,
                e2: np.ndarray) -> tuple[Task, np.ndarray]:
     """The core task and the tracked order of the first observation.
 
     Args:
         spec: the goal. ids: (N,) int64 Superquadric ids of the first observation, in message
-            order. sizes: (N, 3) float64 half-extents [m]. e2: (N,) float64.
+            order. xy: (N, 2) float64 their centres [m], base frame. sizes: (N, 3) float64
+            half-extents [m]. e2: (N,) float64.
 
     Returns:
         ``(task, order)``: ``order`` (N,) int64 message indices in tracked order.
@@ -179,6 +232,7 @@ def build_task(spec: GoalSpec, ids: np.ndarray, sizes: np.ndarray,
     Raises:
         GoalError: a target id is not in the observation; moving with target_ids where the
             scene has another number of objects than targets (every object needs its goal).
+        TargetNotFoundError: no object lies where the goal's target position says.
     """
     index = {int(i): k for k, i in enumerate(ids)}
     missing = [t for t in spec.target_ids if t not in index]
@@ -195,8 +249,12 @@ def build_task(spec: GoalSpec, ids: np.ndarray, sizes: np.ndarray,
         return Task(spec.kind, goals=spec.goals, labelled=bool(spec.target_ids)), order
     if spec.kind is TaskKind.SINGULATION:
         return Task(spec.kind, tau=spec.tau), order
-    target = (index[spec.target_ids[0]] if spec.target_ids
-              else default_target(spec.kind, sizes, e2))
+    if spec.target_ids:
+        target = index[spec.target_ids[0]]
+    elif spec.target_xy is not None:
+        target = locate_target(xy, spec.target_xy)
+    else:
+        target = default_target(spec.kind, sizes, e2)
     return Task(spec.kind, goals=spec.goals, target=target), order
 
 

@@ -11,15 +11,14 @@ Each trial: ``/sim/reset_scene`` drops a seeded scene (trial i uses object set
 ``object_sets[i % len]``: the paper's two object sets per task are not given in numbers, so the
 two libraries of appendix D.1 stand in; seed ``seed + i``, then ``+ 1000 k`` where the drop fails,
 the task already holds in the dropped scene or, grasping, the target could not be grasped even
-with its neighbours gone: :func:`_solvable`), then a RunTask goal runs closed-loop. The trial
+with its neighbours gone: :func:`_solvable`), then a RunTask goal runs closed-loop: grasping
+and interactive moving name the target by where it lies (``target_positions``: the true centre
+of the object the task's rule picks on the true shapes), so the planner works on the object
+the scene rule checked (the rules tie on true shapes: every library cylinder has e2 = 1, and
+the recognised shapes can make another object win them). The trial
 is judged on ``/sim/object_poses`` after the run (never on the recognised state), with the
 paper's criteria (:func:`sqpd_core.planning.costs.task_done` on the true shapes and poses):
 
-- the target (grasping, interactive moving) is the true object matched to the one the planner
-  took as its target (the task's rule on its first observation; the rules tie on true shapes).
-  The scene rule above checked the rule's target on the true shapes, so the planner's target
-  may be one for which the task held from the start: ``task_held_at_start`` per trial, and
-  ``successes_held_at_start`` counts the successes that needed no push;
 - success = the planner stopped with ``done`` AND the task holds in the true state;
 - grasping: the planner executes the grasp it found (mpc_planner's ``execute_grasp``), so the
   task is judged on the true state before the grasp, after the last push (the paper's
@@ -47,7 +46,7 @@ import signal
 import subprocess
 import time
 from collections import Counter
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -284,12 +283,17 @@ def _true_task(config: TrialConfig, sizes: np.ndarray, e2: np.ndarray) -> Task:
     return Task(kind, goals=goals, target=default_target(kind, sizes, e2))
 
 
-def _goal(config: TrialConfig) -> RunTask.Goal:
+def _goal(config: TrialConfig, truth: _Truth, before: np.ndarray) -> RunTask.Goal:
+    """The trial's RunTask goal; a task with a target names it by its true centre in the
+    dropped scene (``before`` (N, 4, 4) [m, base frame])."""
     goals = {"moving": MOVING_GOALS[:config.objects],
              "interactive_moving": (INTERACTIVE_GOAL,)}.get(config.task, ())
+    targets = ([] if truth.task.kind in _NO_TARGET
+               else [Point(x=float(before[truth.task.target, 0, 3]),
+                           y=float(before[truth.task.target, 1, 3]))])
     return RunTask.Goal(task=config.task, goal_positions=[Point(x=x, y=y) for x, y in goals],
-                        max_steps=config.max_steps, num_samples=config.num_samples,
-                        horizon=config.horizon)
+                        target_positions=targets, max_steps=config.max_steps,
+                        num_samples=config.num_samples, horizon=config.horizon)
 
 
 def _done(truth: _Truth, poses: np.ndarray, cell: CellGeometry,
@@ -375,20 +379,15 @@ def _objects_poses(objects) -> np.ndarray:
     return pose_from_pos_quat(a["positions"], a["quaternions"])
 
 
-def _run_goal(client: _Client, config: TrialConfig, before: np.ndarray
-              ) -> tuple[RunTask.Result, int, list[dict], list, np.ndarray]:
-    """Send the goal, record every step's feedback; (result, goal status, steps, the objects
-    the first push was planned on: the planner's first observation in its tracked order, empty
-    when no push ran, and the true poses (N, 4, 4) after the last push: ``before`` when none
-    ran)."""
+def _run_goal(client: _Client, config: TrialConfig, truth: _Truth, before: np.ndarray
+              ) -> tuple[RunTask.Result, int, list[dict], np.ndarray]:
+    """Send the goal, record every step's feedback; (result, goal status, steps, and the true
+    poses (N, 4, 4) after the last push: ``before`` when none ran)."""
     steps: list[dict] = []
     truth_before = [before]
-    first: list = []
 
     def on_feedback(msg) -> None:
         fb = msg.feedback
-        if not steps:
-            first.extend(fb.observed_objects)
         after = _pose_array(client.truth[-1]) if client.truth else before
         steps.append({**{name: float(getattr(fb, name)) for name in STEP_TIMES},
                       "step": int(fb.step), "cost": float(fb.best_cost),
@@ -402,14 +401,15 @@ def _run_goal(client: _Client, config: TrialConfig, before: np.ndarray
                       "true_xyz_after": after[:, :3, 3].round(4).tolist()})
         truth_before.append(after)
 
-    sent = client.run.send_goal_async(_goal(config), feedback_callback=on_feedback)
+    sent = client.run.send_goal_async(_goal(config, truth, before),
+                                      feedback_callback=on_feedback)
     if not client.spin_until(sent.done, 60.0) or not sent.result().accepted:
         raise RuntimeError("mpc_planner did not accept the RunTask goal")
     result = sent.result().get_result_async()
     await_result(client, result, config.trial_timeout)
     answer = result.result()
     client.spin_until(lambda: False, 0.2)  # the last feedback, if it trails the result
-    return answer.result, int(answer.status), steps, first, truth_before[-1]
+    return answer.result, int(answer.status), steps, truth_before[-1]
 
 
 def await_result(client: _Client, result: Future, timeout: float) -> None:
@@ -431,18 +431,13 @@ def _trial(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
     """One trial, judged on the ground truth (see the module docstring)."""
     seed, object_set, truth, before = _reset(client, config, trial, cell, grasp)
     wall0, sim0 = time.monotonic(), client.now_s()
-    result, status, steps, first, last_push = _run_goal(client, config, before)
+    result, status, steps, last_push = _run_goal(client, config, truth, before)
     wall_s, sim_end = time.monotonic() - wall0, client.now_s()
     final = client.truth_after(sim_end, 60.0)
-    by_shape = truth.task.target
-    truth = _planner_target(truth, first or result.final_objects, before)
     failure, holds, lift = _judge(truth, result.reason, last_push, final, cell, grasp)
-    # The scene rule judged the rule's target on the true shapes; the planner's may be another.
-    held_at_start = _done(truth, before, cell, grasp)
     return {"trial": trial, "seed": seed, "object_set": object_set, "success": failure is None,
             "failure": failure, "reason": result.reason, "message": result.message,
             "status": status, "steps": int(result.steps), "true_task_holds": bool(holds),
-            "task_held_at_start": bool(held_at_start),
             "target_lift_m": None if lift is None else round(lift, 4),
             "wall_s": wall_s, "sim_s": sim_end - sim0,
             "real_time_factor": (sim_end - sim0) / wall_s if wall_s > 0 else None,
@@ -450,36 +445,12 @@ def _trial(client: _Client, config: TrialConfig, trial: int, cell: CellGeometry,
             "final_true_poses": final.round(5).tolist(),
             "true_objects": _scene_summary(before, truth.sizes, truth.e1, truth.e2),
             "true_target": truth.task.target if truth.task.kind not in _NO_TARGET else None,
-            "true_target_by_shape": by_shape if truth.task.kind not in _NO_TARGET else None,
             "final_observed": _scene_summary(**_observed(result.final_objects)),
             "step_records": steps}
 
 
 #: Tasks without a target object.
 _NO_TARGET = (TaskKind.MOVING, TaskKind.SINGULATION)
-
-
-def _planner_target(truth: _Truth, observed, before: np.ndarray) -> _Truth:
-    """The truth judged on the object the planner took as its target.
-
-    The target rules (:func:`~sqpd_ros.task_goal.default_target`: the most cylinder-like, the
-    largest, the smallest) tie or nearly tie on the true shapes (every library cylinder has
-    e2 = 1), so applied to the true and to the recognised shapes they can name different
-    objects. The planner's target is the rule applied to its first observation (``observed``,
-    tracked order, taken before any push); it is matched to the true objects at the reset
-    (``before`` (N, 4, 4)) by the Hungarian method on the xy centres. Tasks without a target,
-    or no observed object, keep ``truth`` as it is.
-    """
-    kind = truth.task.kind
-    if kind in _NO_TARGET or not observed:
-        return truth
-    a = superquadric_arrays(observed)
-    target = default_target(kind, a["sizes"], a["e2"])
-    d = np.linalg.norm(a["positions"][:, None, :2] - before[None, :, :2, 3], axis=-1)
-    rows, cols = linear_sum_assignment(d)
-    match = dict(zip(rows.tolist(), cols.tolist(), strict=True))
-    true_target = match.get(target, int(np.argmin(d[target])))
-    return replace(truth, task=replace(truth.task, target=int(true_target)))
 
 
 def _observed(objects) -> dict[str, np.ndarray]:
@@ -513,8 +484,6 @@ def summarize(config: TrialConfig, records: list[dict]) -> dict:
     return {
         "task": config.task, "planner": config.planner, "trials": len(records),
         "successes": successes, "success_rate": successes / len(records),
-        "successes_held_at_start": sum(r["success"] and r["task_held_at_start"]
-                                       for r in records),
         "mean_steps": float(np.mean([r["steps"] for r in records])),
         "mean_steps_successful": (float(np.mean([r["steps"] for r in records if r["success"]]))
                                   if successes else None),
