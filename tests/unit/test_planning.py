@@ -119,6 +119,8 @@ def test_the_sweep_check_follows_the_executed_push_primitive() -> None:
     np.testing.assert_allclose(hand @ np.array([0, 0, TOOL_TIP_OFFSET, 1.0]), tip[:, 3],
                                atol=1e-12)
     np.testing.assert_allclose(hand[:3, :3], tip[:3, :3], atol=1e-12)
+    np.testing.assert_allclose(gripper.tool_tip(np.stack([hand, hand])), [tip[:3, 3]] * 2,
+                               atol=1e-12)
 
 
 def brute_force_sweep(hand_start: np.ndarray, direction: np.ndarray, length: np.ndarray,

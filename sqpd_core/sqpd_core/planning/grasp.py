@@ -28,7 +28,8 @@ the executed motion: :meth:`~sqpd_core.planning.trajectory.MotionPlanner.grasp` 
 approach, descent and lift, and both trajectories inside the executor's safety envelope
 (:class:`~sqpd_core.planning.safety.SafetyEnvelope`): what the push executor plans and checks before
 it moves. Checking the grasp pose and the first via point only let grasps through whose descent had
-no IK (the executor then refused them). """
+no IK (the executor then refused them).
+"""
 
 from __future__ import annotations
 
@@ -206,8 +207,7 @@ def grasp_collision(scene: Scene, hand: np.ndarray, config: GraspConfig) -> np.n
     width = config.collision.gripper.max_width
     k_count = len(hand)
     hit = table_collision(hand, width, scene.table_z, config.collision)
-    tip = hand[:, :3, 3] + config.collision.gripper.tcp_offset * hand[:, :3, 2]
-    hit |= ~_in_box(tip, config.cell)
+    hit |= ~_in_box(config.collision.gripper.tool_tip(hand), config.cell)
     approach = hand[:, :3, 2]
     everything = np.ones(scene.poses.shape[:2], dtype=bool)
     # The grasp pose alone first (cheap, rejects most in clutter), then the approach line.

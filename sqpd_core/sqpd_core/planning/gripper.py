@@ -82,6 +82,17 @@ class GripperModel:
         if not math.isfinite(self.hand_center_z):
             raise ValueError(f"hand_center_z must be finite [m], got {self.hand_center_z}")
 
+    def tool_tip(self, hand: np.ndarray) -> np.ndarray:
+        """Tool-tip positions of hand poses: the hand origin + ``tcp_offset`` along hand z.
+
+        Args:
+            hand: (..., 4, 4) float64 hand poses [m], any frame.
+
+        Returns:
+            (..., 3) float64 tool-tip positions [m], in the frame of ``hand``.
+        """
+        return hand[..., :3, 3] + self.tcp_offset * hand[..., :3, 2]
+
     def boxes(self, width: float) -> tuple[np.ndarray, np.ndarray]:
         """The boxes of :data:`BOX_NAMES` at finger opening ``width`` [m].
 

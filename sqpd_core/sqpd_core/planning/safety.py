@@ -320,6 +320,5 @@ class SafetyEnvelope:
             return (f"approach_distance and lift_height must be >= 0 m, got "
                     f"{approach_distance}, {lift_height}")
         hand = received_pose(np.asarray(position, dtype=np.float64), quaternion)
-        tip = hand[:3, 3] + self.config.gripper.tcp_offset * hand[:3, 2]
-        outside = self._outside_workspace(tip)
+        outside = self._outside_workspace(self.config.gripper.tool_tip(hand))
         return f"tool tip {outside}" if outside else ""

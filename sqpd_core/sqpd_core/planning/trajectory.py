@@ -425,8 +425,7 @@ class MotionPlanner:
     # ----------------------------------------------------------------------------- shared
     def _tool(self, q: np.ndarray) -> np.ndarray:
         """(M, 3) float64 tool-tip positions [m] at (M, 7) joints."""
-        hand = self.arm.hand_poses(q)
-        return hand[:, :3, 3] + self.config.gripper.tcp_offset * hand[:, :3, 2]
+        return self.config.gripper.tool_tip(self.arm.hand_poses(q))
 
     def _plan(self, R: np.ndarray, points: np.ndarray, phases: list[_Phase], q0: np.ndarray,
               home: np.ndarray | None) -> list[ArmTrajectory | PlanFailure]:
