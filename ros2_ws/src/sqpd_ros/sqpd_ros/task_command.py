@@ -74,9 +74,14 @@ def _run_task(args: argparse.Namespace) -> int:
     report = run_trials(config)
     print(f"{report['task']} / {report['planner']}: {report['successes']}/{report['trials']} "
           f"succeeded ({100 * report['success_rate']:.0f} %), mean steps "
-          f"{report['mean_steps']:.1f}, plan p50 {report['plan_time_ms_p50']} ms, "
+          f"{report['mean_steps']:.1f}, plan p50 {_rounded(report['plan_time_ms_p50'], 0)} ms, "
           f"failures {report['failures']}, real-time factor p50 "
-          f"{report['real_time_factor']['p50']}")
+          f"{_rounded(report['real_time_factor']['p50'], 2)}")
     if args.json:
         write_json_atomic(args.json, report)
     return 0
+
+
+def _rounded(value: float | None, digits: int) -> str:
+    """``value`` with ``digits`` decimals, or ``n/a`` (a run without pushes has no times)."""
+    return "n/a" if value is None else f"{value:.{digits}f}"
