@@ -197,9 +197,10 @@ def locate_target(observed_xy: np.ndarray, target_xy: tuple[float, float]) -> in
     distance = np.linalg.norm(observed_xy - np.asarray(target_xy), axis=-1)
     nearest = int(np.argmin(distance))
     if distance[nearest] > TARGET_GATE_XY:
-        raise TargetNotFoundError(f"no observed object within {TARGET_GATE_XY} m of the target "
-                             f"position ({target_xy[0]:.3f}, {target_xy[1]:.3f}) m; the "
-                             f"nearest centre is {distance[nearest]:.3f} m from it")
+        raise TargetNotFoundError(
+            f"no observed object within {TARGET_GATE_XY} m of the target position "
+            f"({target_xy[0]:.3f}, {target_xy[1]:.3f}) m; the nearest centre is "
+            f"{distance[nearest]:.3f} m from it")
     return nearest
 
 
