@@ -281,6 +281,31 @@ def test_a_4cm_box_has_a_feasible_top_grasp_by_ik(planner: GraspPlanner) -> None
     assert planner.terminal_cost(scene_of(hemmed), 0)[0] == 1.0
 
 
+def test_the_neighbour_margin_keeps_room_to_the_neighbours_only() -> None:
+    """A 4 cm box between two tall boxes at +- d along y: top grasps exist from some d on, and
+    with ``neighbour_margin`` 1 cm from 1 cm farther (the scan's 2 mm steps). A lone target
+    keeps every grasp with a 2 cm neighbour margin: the target itself is not grown (grown by
+    2 cm it would not fit the 7 cm opening)."""
+
+    def nearest_graspable(margin: float) -> float:
+        planner = GraspPlanner(GraspConfig(kinds=(GraspKind.TOP,), neighbour_margin=margin))
+        for d in np.arange(0.10, 0.20, 0.002):
+            hemmed = boxes([(0.45, 0.05), (0.45, 0.05 + d), (0.45, 0.05 - d)],
+                           [(0.02, 0.02, 0.02), (0.06, 0.035, 0.06), (0.06, 0.035, 0.06)])
+            if planner.best_grasps(scene_of(hemmed), 0)[0] is not None:
+                return float(d)
+        raise AssertionError(f"no grasp up to d = 0.2 m with neighbour_margin {margin}")
+
+    assert nearest_graspable(0.01) - nearest_graspable(0.0) == pytest.approx(0.01, abs=2.1e-3)
+    lone = scene_of(boxes([(0.45, 0.05)], [(0.02, 0.02, 0.02)], yaws=[0.4]))
+    hands = [[c.hand for c in GraspPlanner(GraspConfig(neighbour_margin=m)).valid_grasps(
+        lone, 0, limit=60)] for m in (0.0, 0.02)]
+    assert len(hands[0]) > 0
+    np.testing.assert_array_equal(hands[0], hands[1])
+    with pytest.raises(ValueError, match="neighbour_margin"):
+        GraspConfig(neighbour_margin=-0.001)
+
+
 @pytest.mark.parametrize("arm_id", ["panda", "fr3"])
 def test_ik_recovers_reachable_hand_poses_within_the_joint_limits(arm_id: str) -> None:
     arm, rng = arm_model(arm_id), np.random.default_rng(3)

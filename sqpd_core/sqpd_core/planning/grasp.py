@@ -16,7 +16,9 @@ inside the top face (top-down) or the approached face (side).
 A candidate is valid (eq. 15) when the open gripper (``max_width``) is collision-free on its
 approach (a straight line of ``approach_distance`` along the hand z axis into the grasp) against
 every recognised object, the target included (the fingers straddle it, the palm stays above it), and
-the table (:mod:`sqpd_core.planning.gripper`), when the tool tip lies inside the workspace box
+the table (:mod:`sqpd_core.planning.gripper`; the target's neighbours grown by
+``neighbour_margin`` more: mpc_planner, planning on recognised shapes, keeps 1 cm more room to
+them than the judge on the true shapes, 0), when the tool tip lies inside the workspace box
 (``cell``; the executor's safety envelope refuses any other grasp goal before planning,
 :meth:`~sqpd_core.planning.safety.SafetyEnvelope.grasp_goal_error`; the hand may be above the box,
 as in a top grasp of an object taller than about 13 cm), and when the hand pose has an inverse
@@ -35,7 +37,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
@@ -70,6 +72,10 @@ class GraspConfig:
     arm_id: str = "panda"  # the arm whose IK and joint limits decide feasibility
     ik: IKConfig = field(default_factory=IKConfig)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
+    #: Extra growth of the target's neighbours (not the target, whose faces the fingers must
+    #: reach) on top of ``collision.object_margin`` [m]: a planner on recognised shapes keeps
+    #: this much more room to them than the check on true shapes needs.
+    neighbour_margin: float = 0.0
     cell: CellGeometry = field(default_factory=CellGeometry)  # the box tool tips stay in
     #: Joints an executed grasp starts from [rad]: the executor's home_joints.
     start_joints: tuple[float, ...] = DEFAULT_CAPTURE_JOINTS
@@ -79,6 +85,9 @@ class GraspConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0 [m], got {value}")
+        if not (math.isfinite(self.neighbour_margin) and self.neighbour_margin >= 0):
+            raise ValueError(f"neighbour_margin must be finite and >= 0 [m], "
+                             f"got {self.neighbour_margin}")
         gripper = self.collision.gripper
         if self.max_opening + 2 * self.collision.object_margin >= gripper.max_width:
             raise ValueError(f"max_opening {self.max_opening} m + 2 object_margin must stay "
@@ -193,13 +202,16 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, shape: ShapeClass,
                            np.array(kinds, dtype=object))
 
 
-def grasp_collision(scene: Scene, hand: np.ndarray, config: GraspConfig) -> np.ndarray:
-    """Whether grasps collide on their approach, open gripper, against every object and the table,
-    or put the tool tip outside the workspace box.
+def grasp_collision(scene: Scene, hand: np.ndarray, target: int,
+                    config: GraspConfig) -> np.ndarray:
+    """Whether grasps of ``target`` collide on their approach, open gripper, against every object
+    (its neighbours grown by ``neighbour_margin`` more) and the table, or put the tool tip
+    outside the workspace box.
 
     Args:
         scene: K scenes, one per grasp.
         hand: (K, 4, 4) float64 hand poses at the grasp, base frame.
+        target: index of the grasped object in the scenes.
 
     Returns:
         (K,) bool, True for a grasp to reject.
@@ -209,14 +221,17 @@ def grasp_collision(scene: Scene, hand: np.ndarray, config: GraspConfig) -> np.n
     hit = table_collision(hand, width, scene.table_z, config.collision)
     hit |= ~_in_box(config.collision.gripper.tool_tip(hand), config.cell)
     approach = hand[:, :3, 2]
-    everything = np.ones(scene.poses.shape[:2], dtype=bool)
-    # The grasp pose alone first (cheap, rejects most in clutter), then the approach line.
-    hit |= sweep_collision(hand, approach, np.zeros(k_count), width, scene,
-                           everything & ~hit[:, None], config.collision)
+    is_target = np.zeros(scene.poses.shape[:2], dtype=bool)
+    is_target[:, target] = True
+    neighbours = replace(config.collision, object_margin=config.collision.object_margin
+                         + config.neighbour_margin)
     start = hand.copy()
     start[:, :3, 3] -= config.approach_distance * approach
-    hit |= sweep_collision(start, approach, np.full(k_count, config.approach_distance), width,
-                           scene, everything & ~hit[:, None], config.collision)
+    # The grasp pose alone first (cheap, rejects most in clutter), then the approach line.
+    for pose, length in ((hand, 0.0), (start, config.approach_distance)):
+        for check, collision in ((is_target, config.collision), (~is_target, neighbours)):
+            hit |= sweep_collision(pose, approach, np.full(k_count, length), width, scene,
+                                   check & ~hit[:, None], collision)
     return hit
 
 
@@ -317,7 +332,7 @@ class GraspPlanner:
         owner = np.repeat(np.arange(k_count), counts)
         hands = np.concatenate([c.hand for c in per_scene if len(c)])
         stacked = Scene(scene.poses[owner], scene.sizes, scene.e1, scene.e2, scene.table_z)
-        free = ~grasp_collision(stacked, hands, self.config)
+        free = ~grasp_collision(stacked, hands, target, self.config)
         first = np.concatenate([[0], np.cumsum(counts)])
         for k in range(k_count):
             for c in np.flatnonzero(free[first[k]:first[k + 1]]):

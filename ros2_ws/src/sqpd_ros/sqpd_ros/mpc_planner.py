@@ -238,8 +238,14 @@ class MPCPlanner(Node):
         self._grasp_attempts = param("grasp_attempts", 4, "valid grasps tried in turn while "
                                      "the executor refuses them before any motion",
                                      bounds=(1, 20))
+        neighbour_margin = param("grasp_neighbour_margin", 0.01, "grasping: the grasp check "
+                                 "keeps this much more room [m] to the target's recognised "
+                                 "neighbours than to the target, so that a grasp found on "
+                                 "recognised shapes still has room among the true ones "
+                                 "(GraspConfig.neighbour_margin)", bounds=(0.0, 0.05))
         self._frame = arm_model(arm_id).base_frame
-        self._grasp_config = GraspConfig(arm_id=arm_id, cell=self._cell)
+        self._grasp_config = GraspConfig(arm_id=arm_id, cell=self._cell,
+                                         neighbour_margin=neighbour_margin)
         self._grasp_planner: GraspPlanner | None = None
         self._objects: deque[SuperquadricArray] = deque(maxlen=OBJECTS_QOS.depth)
         self._refusals = RefusalLog(self.get_logger(), 5.0)
