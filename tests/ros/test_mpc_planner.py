@@ -29,7 +29,8 @@ PARAMS_FILE = (Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "sqpd_b
 SIM = ("-p", "use_sim_time:=true")
 #: Reasons a run may end with (RunTask.Result.reason).
 REASONS = {"done", "max_steps", "no_valid_push", "perception_timeout", "dynamics_unavailable",
-           "execution_failed", "object_count_changed", "object_left_workspace", "no_objects"}
+           "execution_failed", "object_count_changed", "object_left_workspace", "no_objects",
+           "target_not_found"}
 
 
 def _send(ros, client: ActionClient, goal: RunTask.Goal, feedback: list | None = None):

@@ -101,6 +101,7 @@ mpc_planner:
     execute_grasp: true      # grasping: execute the found grasp on /sqpd/execute_grasp
     grasp_force: 20.0        # grasp force [N], 0.1..140
     grasp_attempts: 4        # valid grasps tried in turn while the executor refuses them before any motion, 1..20
+    grasp_neighbour_margin: 0.01  # grasping: room kept to the target's recognised neighbours beyond the target's [m], 0..0.05
 
 push_executor:
   ros__parameters:
