@@ -126,14 +126,15 @@ class _Cell:
     def run_once(self, seed_offset: int, on_step) -> tuple[object, list]:
         """Reset a scene, send the goal; ``on_step(step)`` after each feedback; the result."""
         cell = CellGeometry()
-        _reset(self.client, self.config, seed_offset, cell, None)
+        _, _, truth, before = _reset(self.client, self.config, seed_offset, cell, None)
         steps: list = []
 
         def feedback(msg) -> None:
             steps.append((time.monotonic(), msg.feedback.step))
             on_step(msg.feedback.step)
 
-        sent = self.client.run.send_goal_async(_goal(self.config), feedback_callback=feedback)
+        sent = self.client.run.send_goal_async(_goal(self.config, truth, before),
+                                             feedback_callback=feedback)
         assert self.client.spin_until(sent.done, 60.0) and sent.result().accepted
         result = sent.result().get_result_async()
         assert self.client.spin_until(result.done, 900.0), "no RunTask result"
@@ -274,8 +275,8 @@ def test_a_sim_bridge_restart_mid_task_is_detected(cell) -> None:
 def test_a_dead_mpc_planner_ends_the_clients_wait(cell) -> None:
     # The RunTask client of sqpd task / sqpd demo must not wait out its timeout (an hour) for
     # a result that will never come: the server leaving the graph ends the wait.
-    _reset(cell.client, cell.config, 5, CellGeometry(), None)
-    sent = cell.client.run.send_goal_async(_goal(cell.config))
+    _, _, truth, before = _reset(cell.client, cell.config, 5, CellGeometry(), None)
+    sent = cell.client.run.send_goal_async(_goal(cell.config, truth, before))
     assert cell.client.spin_until(sent.done, 60.0) and sent.result().accepted
     killed = cell.kill("mpc_planner")
     with pytest.raises(RuntimeError, match="left the graph"):
