@@ -39,6 +39,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
+from functools import cached_property
 
 import numpy as np
 
@@ -104,6 +105,13 @@ class GraspConfig:
                 or not all(map(math.isfinite, self.start_joints))):
             raise ValueError(f"start_joints must be {NUM_JOINTS} finite angles [rad], "
                              f"got {self.start_joints}")
+
+    @cached_property
+    def neighbour_collision(self) -> CollisionConfig:
+        """The collision check of the target's neighbours: ``collision`` with its object margin
+        grown by ``neighbour_margin``."""
+        return replace(self.collision,
+                       object_margin=self.collision.object_margin + self.neighbour_margin)
 
 
 @dataclass(frozen=True)
@@ -221,15 +229,18 @@ def grasp_collision(scene: Scene, hand: np.ndarray, target: int,
     hit = table_collision(hand, width, scene.table_z, config.collision)
     hit |= ~_in_box(config.collision.gripper.tool_tip(hand), config.cell)
     approach = hand[:, :3, 2]
-    is_target = np.zeros(scene.poses.shape[:2], dtype=bool)
-    is_target[:, target] = True
-    neighbours = replace(config.collision, object_margin=config.collision.object_margin
-                         + config.neighbour_margin)
+    every = np.ones(scene.poses.shape[:2], dtype=bool)
+    if config.neighbour_margin == 0:
+        checks = ((every, config.collision),)
+    else:
+        is_target = np.zeros_like(every)
+        is_target[:, target] = True
+        checks = ((is_target, config.collision), (~is_target, config.neighbour_collision))
     start = hand.copy()
     start[:, :3, 3] -= config.approach_distance * approach
     # The grasp pose alone first (cheap, rejects most in clutter), then the approach line.
     for pose, length in ((hand, 0.0), (start, config.approach_distance)):
-        for check, collision in ((is_target, config.collision), (~is_target, neighbours)):
+        for check, collision in checks:
             hit |= sweep_collision(pose, approach, np.full(k_count, length), width, scene,
                                    check & ~hit[:, None], collision)
     return hit
