@@ -12,7 +12,12 @@ Tasks (appendix D.3, E.4):
 - grasping in clutter / grasping a large object: eq. 14 via :class:`GraspPlanner` (0 when the
   target has a collision-free, kinematically feasible grasp, else 1), evaluated after every
   step of a sequence; a sequence's cost is min over steps t (1-based) of q(s_t) +
-  ``grasp_step_penalty`` * t, so an earlier success is preferred. Success: a valid grasp exists.
+  ``grasp_step_penalty`` * t, so an earlier success is preferred. A sequence with no valid
+  grasp at any step costs 1 + ``grasp_step_penalty`` * H less ``CLEARANCE_WEIGHT`` times the
+  target's clearance after its last push (:func:`target_clearance`, capped at
+  ``grasp_clearance_cap`` and divided by it), so where no sequence makes the target graspable
+  the planner still opens room around it instead of taking an arbitrary push (eq. 14 alone is
+  flat there). Every such cost stays above every success's. Success: a valid grasp exists.
 - interactive moving (eq. 16): ||t_target - t_d||^2 with t_d = (goal x, goal y, t_0,z). The
   dynamics are planar, so the predicted target height stays t_0,z and the cost is the squared
   xy distance [m^2]. The target is never pushed (the MPC leaves it out of the candidates).
@@ -39,8 +44,10 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from sqpd_core.cell import CellGeometry
+from sqpd_core.data.objects import shape_class_from_exponents
 from sqpd_core.planning.grasp import GraspPlanner
 from sqpd_core.planning.gripper import Scene
+from sqpd_core.planning.push_sampler import paired_support
 
 
 class TaskKind(StrEnum):
@@ -54,6 +61,9 @@ class TaskKind(StrEnum):
 
 
 GRASP_TASKS = (TaskKind.GRASP_CLUTTER, TaskKind.GRASP_LARGE)
+#: Grasping: the most a target's clearance takes off the cost of a sequence without a valid
+#: grasp (1 + grasp_step_penalty * H); below 1, so that cost stays above every success's [-].
+CLEARANCE_WEIGHT = 0.5
 
 
 @dataclass(frozen=True)
@@ -67,6 +77,9 @@ class Task:
     tau: float = 0.20  # singulation: smallest allowed centre distance [m]
     goal_tolerance: float = 0.05  # moving / interactive moving: success distance [m]
     grasp_step_penalty: float = 0.01  # grasping: cost per push until a grasp is valid [-]
+    #: grasping: the target clearance [m] at which a sequence without a valid grasp gets the
+    #: whole CLEARANCE_WEIGHT off its cost (the module docstring); 0 = off (eq. 14 alone).
+    grasp_clearance_cap: float = 0.10
 
     def __post_init__(self) -> None:
         if not isinstance(self.kind, TaskKind):
@@ -82,6 +95,9 @@ class Task:
         for name in ("tau", "goal_tolerance"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name} must be finite and > 0 [m], got {getattr(self, name)}")
+        if not (math.isfinite(self.grasp_clearance_cap) and self.grasp_clearance_cap >= 0):
+            raise ValueError(f"grasp_clearance_cap must be finite and >= 0 [m], got "
+                             f"{self.grasp_clearance_cap}")
         if not (math.isfinite(self.grasp_step_penalty) and 0 <= self.grasp_step_penalty < 1):
             raise ValueError(f"grasp_step_penalty must be in [0, 1), got "
                              f"{self.grasp_step_penalty}")
@@ -166,6 +182,38 @@ def interactive_moving_cost(poses: np.ndarray, target: int, goal: np.ndarray) ->
         (K,) float64 [m^2].
     """
     return np.sum((poses[:, -1, target, :2, 3] - goal) ** 2, axis=-1)
+
+
+def target_clearance(poses: np.ndarray, scene: Scene, target: int) -> np.ndarray:
+    """The target's smallest xy gap to another object: per neighbour, the centre distance less
+    both footprints' support distances along the line between the centres (boxes and upright
+    cylinders of the recognised sizes; ``push_sampler.paired_support``).
+
+    Args:
+        poses: (K, N, 4, 4) float64 object poses, base frame.
+        scene: the shapes (its ``poses`` are not used).
+        target: the target's index.
+
+    Returns:
+        (K,) float64 [m]; negative where footprints overlap, inf for a lone target.
+    """
+    k_count, n = poses.shape[:2]
+    others = np.delete(np.arange(n), target)
+    if len(others) == 0:
+        return np.full(k_count, np.inf)
+    shape_class = shape_class_from_exponents(scene.e1, scene.e2)
+    centres = poses[..., :2, 3]  # (K, N, 2)
+    offset = centres[:, others] - centres[:, target, None]  # (K, M, 2)
+    distance = np.linalg.norm(offset, axis=-1)
+    direction = (offset / np.maximum(distance, 1e-9)[..., None]).reshape(-1, 2)
+    m = len(others)
+    own = paired_support(np.repeat(poses[:, target], m, axis=0),
+                         np.tile(scene.sizes[target], (k_count * m, 1)),
+                         np.full(k_count * m, shape_class[target]), direction)
+    theirs = paired_support(poses[:, others].reshape(-1, 4, 4),
+                            np.tile(scene.sizes[others], (k_count, 1)),
+                            np.tile(shape_class[others], k_count), -direction)
+    return np.min(distance - (own + theirs).reshape(k_count, m), axis=1)
 
 
 def within_workspace(poses: np.ndarray, table_z: float, cell: CellGeometry) -> np.ndarray:
@@ -253,6 +301,10 @@ def task_cost(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
             done = planner.terminal_cost(batch, task.target) == 0.0
             cost[rows[done]] = task.grasp_step_penalty * (step + 1)
             open_[rows[done]] = False
+        if task.grasp_clearance_cap > 0 and np.any(open_):
+            clearance = target_clearance(poses[open_, -1], scene, task.target)
+            cost[open_] -= CLEARANCE_WEIGHT * np.clip(clearance / task.grasp_clearance_cap,
+                                                      0.0, 1.0)
     feasible = within_workspace(poses, scene.table_z, cell).all(axis=1)
     if edge_margin > 0:
         if start is None:
