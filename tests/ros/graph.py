@@ -41,6 +41,30 @@ class RosClient:
         except ServiceTimeoutError as err:
             pytest.fail(str(err))
 
+    def send_goal(self, client, goal, feedback_callback=None, timeout: float = 30.0,
+                  resend_after: float = 10.0):
+        """Send an action goal and return its goal handle; fails the test on timeout.
+
+        The goal response travels on the action's send_goal service, so Fast DDS can drop it
+        like any service response (:mod:`sqpd_ros.client`; seen once in CI on the sim bridge's
+        gripper, "failed to send response (timeout)"). A goal unanswered for ``resend_after``
+        seconds is sent again, as a new goal: use it only where a duplicate of the goal would
+        not change what the test checks.
+        """
+        deadline = time.monotonic() + timeout
+        futures = [client.send_goal_async(goal, feedback_callback=feedback_callback)]
+        resend_at = time.monotonic() + resend_after
+        while not any(f.done() for f in futures):
+            now = time.monotonic()
+            if now > deadline:
+                pytest.fail(f"no goal response within {timeout} s "
+                            f"({len(futures)} attempts)")
+            if now > resend_at:
+                futures.append(client.send_goal_async(goal, feedback_callback=feedback_callback))
+                resend_at = now + resend_after
+            self.executor.spin_once(timeout_sec=0.05)
+        return next(f for f in futures if f.done()).result()
+
     def parameters(self, node_name: str,
                    timeout: float = 30.0) -> dict[str, tuple[object, ParameterDescriptor]]:
         """Every parameter of node ``/node_name``, read over its parameter services (as

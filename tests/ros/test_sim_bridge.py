@@ -141,9 +141,7 @@ def sim(launch, ros):
 def _send(ros, gripper: ActionClient, feedback: list[float] | None = None, **goal):
     """Send a MoveGripper goal; the client goal handle (``.accepted`` says if it was)."""
     on_feedback = None if feedback is None else (lambda msg: feedback.append(msg.feedback.width))
-    future = gripper.send_goal_async(MoveGripper.Goal(**goal), feedback_callback=on_feedback)
-    assert ros.spin_until(future.done, 30.0), "no goal response"
-    return future.result()
+    return ros.send_goal(gripper, MoveGripper.Goal(**goal), feedback_callback=on_feedback)
 
 
 def _result(ros, handle, timeout: float = 30.0):
