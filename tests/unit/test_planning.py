@@ -27,6 +27,7 @@ from sqpd_core.planning.costs import (
     goal_assignment,
     moving_cost,
     singulation_cost,
+    staging_gap,
     target_clearance,
     task_cost,
     task_done,
@@ -562,12 +563,12 @@ def test_mpc_does_not_knock_a_slender_object_over(sqpdnet: DynamicsModel) -> Non
 
 
 def test_a_stuck_step_is_planned_again_with_longer_sequences(sqpdnet: DynamicsModel) -> None:
-    """Interactive moving with the target 10 cm from its goal and the only other cube 18 cm
-    beside it: no single push reaches the target, so at horizon 1 no push is predicted to bring
-    it nearer (by the stuck rule's 5 %); the stuck rule plans again with longer sequences and
-    returns one that is, never pushing the target."""
+    """Interactive moving on eq. 16 alone (no staging term) with the target 10 cm from its goal
+    and the only other cube 18 cm beside it: no single push reaches the target, so at horizon 1
+    no push is predicted to bring it nearer (by the stuck rule's 5 %); the stuck rule plans
+    again with longer sequences and returns one that is, never pushing the target."""
     objects = boxes([(0.40, 0.0), (0.40, 0.18)], [(0.03, 0.03, 0.03), (0.03, 0.03, 0.03)])
-    task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.30, 0.0),), target=0)
+    task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.30, 0.0),), target=0, staging_weight=0)
     shapes = np.zeros(2, dtype=np.int64)
     enough = (1 - MPCConfig.stuck_gain) * 0.10 ** 2  # the cost now: 10 cm, squared
     off = plan_push(sqpdnet, objects, shapes, task, MPCConfig(stuck_horizon=0),
@@ -578,6 +579,39 @@ def test_a_stuck_step_is_planned_again_with_longer_sequences(sqpdnet: DynamicsMo
     assert off.predicted.shape[0] == 1 and off.cost > enough
     assert on.predicted.shape[0] > 1 and on.cost < enough
     assert np.all(on.actions[:, :, 0] == 1)
+
+
+def test_staging_gap_has_its_hand_computed_values() -> None:
+    """Target cube (4 cm) at x = 0.45 with its goal at x = 0.30: an object pushes it there from
+    x = 0.45 + 0.02 + its own half-width; a 4 cm cube at (0.49, 0.05) is 5 cm from that point, an
+    upright cylinder of radius 3 cm at (0.50, 0) is on it; a lone target has no stager."""
+    cubes = boxes([(0.45, 0.0), (0.49, 0.05), (0.30, 0.20)], [(0.02, 0.02, 0.02)] * 3)
+    goal = np.array([0.30, 0.0])
+    assert staging_gap(cubes.poses[None], scene_of(cubes), 0, goal)[0] == pytest.approx(0.05)
+    cylinder = Scene(boxes([(0.45, 0.0), (0.50, 0.0)], [(0.02, 0.02, 0.02)] * 2).poses[None],
+                     np.array([[0.02] * 3, [0.03, 0.03, 0.02]]), np.full(2, 0.2),
+                     np.array([0.2, 1.0]), TABLE_Z)
+    assert staging_gap(cylinder.poses, cylinder, 0, goal)[0] == pytest.approx(0.0, abs=1e-12)
+    lone = boxes([(0.45, 0.0)], [(0.02, 0.02, 0.02)])
+    assert staging_gap(lone.poses[None], scene_of(lone), 0, goal)[0] == np.inf
+    task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.30, 0.0),), target=0)
+    assert task_cost(task, cubes.poses[None, None], scene_of(cubes), CELL)[0] == pytest.approx(
+        0.15 ** 2 + task.staging_weight * 0.05 ** 2)
+
+
+def test_a_push_that_cannot_reach_the_target_stages_an_object_behind_it(
+        sqpdnet: DynamicsModel) -> None:
+    """The scene of the stuck-rule test with the staging term: at horizon 1 the best push
+    brings the other cube nearer the point behind the target, never pushing the target."""
+    objects = boxes([(0.40, 0.0), (0.40, 0.18)], [(0.03, 0.03, 0.03), (0.03, 0.03, 0.03)])
+    task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.30, 0.0),), target=0)
+    goal = task.goal_array[0]
+    result = plan_push(sqpdnet, objects, np.zeros(2, dtype=np.int64), task,
+                       MPCConfig(stuck_horizon=0), np.random.default_rng(0))
+    assert result is not None and np.all(result.actions[:, :, 0] == 1)
+    before = staging_gap(objects.poses[None], scene_of(objects), 0, goal)[0]
+    after = staging_gap(result.predicted[-1][None], scene_of(objects), 0, goal)[0]
+    assert after < before - 0.03, (before, after)
 
 
 def test_edge_advance_counts_only_the_way_into_the_margin_band() -> None:

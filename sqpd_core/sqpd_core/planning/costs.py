@@ -20,8 +20,11 @@ Tasks (appendix D.3, E.4):
   flat there). Every such cost stays above every success's. Success: a valid grasp exists.
 - interactive moving (eq. 16): ||t_target - t_d||^2 with t_d = (goal x, goal y, t_0,z). The
   dynamics are planar, so the predicted target height stays t_0,z and the cost is the squared
-  xy distance [m^2]. The target is never pushed (the MPC leaves it out of the candidates).
-  Success: the distance below ``goal_tolerance``.
+  xy distance [m^2]. The target is never pushed (the MPC leaves it out of the candidates), so
+  eq. 16 is flat for every push that does not reach it; ``staging_weight`` times the squared
+  :func:`staging_gap` (how far the nearest other object is from the point behind the target,
+  away from the goal, where it would touch the target) is added, so such a push brings an
+  object into place to push the target next. Success: the distance below ``goal_tolerance``.
 
 Workspace constraint: a sequence whose predicted object centres leave the cell's workspace
 footprint (CellGeometry.workspace_bounds, x and y) or sink below the table top at any step gets
@@ -77,6 +80,9 @@ class Task:
     tau: float = 0.20  # singulation: smallest allowed centre distance [m]
     goal_tolerance: float = 0.05  # moving / interactive moving: success distance [m]
     grasp_step_penalty: float = 0.01  # grasping: cost per push until a grasp is valid [-]
+    #: interactive moving: weight of the squared staging gap [m^2] added to eq. 16 (the
+    #: module docstring) [-]; 0 = eq. 16 alone.
+    staging_weight: float = 0.5
     #: grasping: the target clearance [m] at which a sequence without a valid grasp gets the
     #: whole CLEARANCE_WEIGHT off its cost (the module docstring); 0 = off (eq. 14 alone).
     grasp_clearance_cap: float = 0.10
@@ -95,6 +101,9 @@ class Task:
         for name in ("tau", "goal_tolerance"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name} must be finite and > 0 [m], got {getattr(self, name)}")
+        if not (math.isfinite(self.staging_weight) and self.staging_weight >= 0):
+            raise ValueError(f"staging_weight must be finite and >= 0, got "
+                             f"{self.staging_weight}")
         if not (math.isfinite(self.grasp_clearance_cap) and self.grasp_clearance_cap >= 0):
             raise ValueError(f"grasp_clearance_cap must be finite and >= 0 [m], got "
                              f"{self.grasp_clearance_cap}")
@@ -184,10 +193,22 @@ def interactive_moving_cost(poses: np.ndarray, target: int, goal: np.ndarray) ->
     return np.sum((poses[:, -1, target, :2, 3] - goal) ** 2, axis=-1)
 
 
+def _supports(poses: np.ndarray, scene: Scene, index: np.ndarray,
+              direction: np.ndarray) -> np.ndarray:
+    """(K, M) float64 [m]: the support distance of object ``index[m]``'s footprint in scene k
+    along ``direction[k, m]`` (K, M, 2 unit vectors, xy), for poses (K, N, 4, 4) (boxes and
+    cylinders of the scene's sizes, ``push_sampler.paired_support``)."""
+    k_count, m = direction.shape[:2]
+    shape_class = shape_class_from_exponents(scene.e1, scene.e2)
+    return paired_support(poses[:, index].reshape(-1, 4, 4),
+                          np.tile(scene.sizes[index], (k_count, 1)),
+                          np.tile(shape_class[index], k_count),
+                          direction.reshape(-1, 2)).reshape(k_count, m)
+
+
 def target_clearance(poses: np.ndarray, scene: Scene, target: int) -> np.ndarray:
     """The target's smallest xy gap to another object: per neighbour, the centre distance less
-    both footprints' support distances along the line between the centres (boxes and upright
-    cylinders of the recognised sizes; ``push_sampler.paired_support``).
+    both footprints' support distances along the line between the centres.
 
     Args:
         poses: (K, N, 4, 4) float64 object poses, base frame.
@@ -197,23 +218,42 @@ def target_clearance(poses: np.ndarray, scene: Scene, target: int) -> np.ndarray
     Returns:
         (K,) float64 [m]; negative where footprints overlap, inf for a lone target.
     """
-    k_count, n = poses.shape[:2]
-    others = np.delete(np.arange(n), target)
+    others = np.delete(np.arange(poses.shape[1]), target)
     if len(others) == 0:
-        return np.full(k_count, np.inf)
-    shape_class = shape_class_from_exponents(scene.e1, scene.e2)
+        return np.full(len(poses), np.inf)
     centres = poses[..., :2, 3]  # (K, N, 2)
     offset = centres[:, others] - centres[:, target, None]  # (K, M, 2)
     distance = np.linalg.norm(offset, axis=-1)
-    direction = (offset / np.maximum(distance, 1e-9)[..., None]).reshape(-1, 2)
-    m = len(others)
-    own = paired_support(np.repeat(poses[:, target], m, axis=0),
-                         np.tile(scene.sizes[target], (k_count * m, 1)),
-                         np.full(k_count * m, shape_class[target]), direction)
-    theirs = paired_support(poses[:, others].reshape(-1, 4, 4),
-                            np.tile(scene.sizes[others], (k_count, 1)),
-                            np.tile(shape_class[others], k_count), -direction)
-    return np.min(distance - (own + theirs).reshape(k_count, m), axis=1)
+    direction = offset / np.maximum(distance, 1e-9)[..., None]
+    reach = (_supports(poses, scene, np.full(len(others), target), direction)
+             + _supports(poses, scene, others, -direction))
+    return np.min(distance - reach, axis=1)
+
+
+def staging_gap(poses: np.ndarray, scene: Scene, target: int, goal: np.ndarray) -> np.ndarray:
+    """How far the nearest other object is from where it would push the target to its goal:
+    the point behind the target, away from the goal, at which its footprint touches the
+    target's (interactive moving, the module docstring).
+
+    Args:
+        poses: (K, N, 4, 4) float64 object poses, base frame.
+        scene: the shapes (its ``poses`` are not used).
+        target: the target's index. goal: (2,) float64 xy [m].
+
+    Returns:
+        (K,) float64 xy distance [m]; inf for a lone target.
+    """
+    others = np.delete(np.arange(poses.shape[1]), target)
+    if len(others) == 0:
+        return np.full(len(poses), np.inf)
+    centres = poses[..., :2, 3]  # (K, N, 2)
+    toward = goal[None] - centres[:, target]  # (K, 2)
+    toward /= np.maximum(np.linalg.norm(toward, axis=-1), 1e-9)[:, None]
+    u = np.broadcast_to(toward[:, None], (len(poses), len(others), 2))
+    reach = (_supports(poses, scene, np.full(len(others), target), -u)
+             + _supports(poses, scene, others, u))
+    stage = centres[:, target, None] - u * reach[..., None]  # (K, M, 2)
+    return np.min(np.linalg.norm(centres[:, others] - stage, axis=-1), axis=1)
 
 
 def within_workspace(poses: np.ndarray, table_z: float, cell: CellGeometry) -> np.ndarray:
@@ -285,6 +325,9 @@ def task_cost(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
         cost = singulation_cost(poses, task.tau)
     elif task.kind is TaskKind.INTERACTIVE_MOVING:
         cost = interactive_moving_cost(poses, task.target, task.goal_array[0])
+        if task.staging_weight > 0 and poses.shape[2] > 1:
+            gap = staging_gap(poses[:, -1], scene, task.target, task.goal_array[0])
+            cost = cost + task.staging_weight * gap ** 2
     else:
         if planner is None:
             raise ValueError(f"task {task.kind} needs a GraspPlanner")
