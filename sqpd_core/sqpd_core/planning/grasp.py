@@ -230,12 +230,11 @@ def grasp_collision(scene: Scene, hand: np.ndarray, target: int,
     hit |= ~_in_box(config.collision.gripper.tool_tip(hand), config.cell)
     approach = hand[:, :3, 2]
     every = np.ones(scene.poses.shape[:2], dtype=bool)
-    if config.neighbour_margin == 0:
-        checks = ((every, config.collision),)
-    else:
+    checks: list[tuple[np.ndarray, CollisionConfig]] = [(every, config.collision)]
+    if config.neighbour_margin > 0:
         is_target = np.zeros_like(every)
         is_target[:, target] = True
-        checks = ((is_target, config.collision), (~is_target, config.neighbour_collision))
+        checks = [(is_target, config.collision), (~is_target, config.neighbour_collision)]
     start = hand.copy()
     start[:, :3, 3] -= config.approach_distance * approach
     # The grasp pose alone first (cheap, rejects most in clutter), then the approach line.
