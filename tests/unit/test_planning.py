@@ -19,7 +19,6 @@ from sqpd_core.geometry import pose_to_pos_quat, received_pose, se2_pose
 from sqpd_core.kinematics.franka import arm_model
 from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
 from sqpd_core.planning.costs import (
-    CLEARANCE_WEIGHT,
     EDGE_TOLERANCE,
     Task,
     TaskKind,
@@ -28,7 +27,6 @@ from sqpd_core.planning.costs import (
     moving_cost,
     singulation_cost,
     staging_gap,
-    target_clearance,
     task_cost,
     task_done,
 )
@@ -356,43 +354,6 @@ def test_costs_have_their_hand_computed_values() -> None:
     interactive = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.3, 0.0),), target=0)
     assert task_cost(interactive, poses_at(np.array([[[0.4, 0.05]]])), scene_of(objects),
                      CELL)[0] == pytest.approx(0.0125)
-
-
-def test_target_clearance_has_its_hand_computed_values() -> None:
-    """Footprint gaps along the centre line: 4 cm cubes 10 cm apart leave 6 cm; turned 45 deg
-    the target reaches 2 sqrt(2) cm towards its neighbour; an upright cylinder of radius 3 cm
-    10 cm away leaves 5 cm; a lone target has no neighbour."""
-    cubes = boxes([(0.40, 0.0), (0.50, 0.0), (0.40, 0.20)], [(0.02, 0.02, 0.02)] * 3)
-    scene = scene_of(cubes)
-    assert target_clearance(cubes.poses[None], scene, 0)[0] == pytest.approx(0.06)
-    turned = boxes([(0.40, 0.0), (0.50, 0.0)], [(0.02, 0.02, 0.02)] * 2, yaws=[math.pi / 4, 0])
-    assert target_clearance(turned.poses[None], scene_of(turned), 0)[0] == pytest.approx(
-        0.1 - 0.02 * math.sqrt(2) - 0.02)
-    cylinder = Scene(cubes.poses[None, :2], np.array([[0.02] * 3, [0.03, 0.03, 0.02]]),
-                     np.full(2, 0.2), np.array([0.2, 1.0]), TABLE_Z)
-    assert target_clearance(cylinder.poses, cylinder, 0)[0] == pytest.approx(0.05)
-    lone = boxes([(0.4, 0.0)], [(0.02, 0.02, 0.02)])
-    assert target_clearance(lone.poses[None], scene_of(lone), 0)[0] == np.inf
-
-
-def test_without_a_valid_grasp_more_clearance_costs_less(planner: GraspPlanner) -> None:
-    """A target too wide to grasp: no sequence succeeds, and the farther its neighbour ends the
-    lower the cost, down to 1 + penalty H - CLEARANCE_WEIGHT at the cap, above any success;
-    with the cap at 0 every such sequence costs the same (eq. 14 alone)."""
-    wide = (0.045, 0.05, 0.04)
-    objects = boxes([(0.45, 0.0), (0.45, 0.12)], [wide, (0.02, 0.02, 0.02)])
-    xy = np.array([[[0.45, 0.0], [0.45, y]] for y in (0.08, 0.10, 0.12, 0.19)])
-    poses = poses_at(xy)
-    task = Task(TaskKind.GRASP_LARGE, target=0)
-    flat = 1.0 + task.grasp_step_penalty
-    costs = task_cost(task, poses, scene_of(objects, 4), CELL, planner)
-    gaps = xy[:, 1, 1] - 0.05 - 0.02
-    np.testing.assert_allclose(costs, flat - CLEARANCE_WEIGHT * np.minimum(gaps / 0.1, 1.0))
-    assert np.all(np.diff(costs) < 0) and costs[-1] == pytest.approx(flat - CLEARANCE_WEIGHT)
-    assert costs.min() > 3 * task.grasp_step_penalty
-    off = Task(TaskKind.GRASP_LARGE, target=0, grasp_clearance_cap=0.0)
-    np.testing.assert_array_equal(task_cost(off, poses, scene_of(objects, 4), CELL, planner),
-                                  np.full(4, flat))
 
 
 @settings(max_examples=40, deadline=None)

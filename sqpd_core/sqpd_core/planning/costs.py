@@ -12,12 +12,7 @@ Tasks (appendix D.3, E.4):
 - grasping in clutter / grasping a large object: eq. 14 via :class:`GraspPlanner` (0 when the
   target has a collision-free, kinematically feasible grasp, else 1), evaluated after every
   step of a sequence; a sequence's cost is min over steps t (1-based) of q(s_t) +
-  ``grasp_step_penalty`` * t, so an earlier success is preferred. A sequence with no valid
-  grasp at any step costs 1 + ``grasp_step_penalty`` * H less ``CLEARANCE_WEIGHT`` times the
-  target's clearance after its last push (:func:`target_clearance`, capped at
-  ``grasp_clearance_cap`` and divided by it), so where no sequence makes the target graspable
-  the planner still opens room around it instead of taking an arbitrary push (eq. 14 alone is
-  flat there). Every such cost stays above every success's. Success: a valid grasp exists.
+  ``grasp_step_penalty`` * t, so an earlier success is preferred. Success: a valid grasp exists.
 - interactive moving (eq. 16): ||t_target - t_d||^2 with t_d = (goal x, goal y, t_0,z). The
   dynamics are planar, so the predicted target height stays t_0,z and the cost is the squared
   xy distance [m^2]. The target is never pushed (the MPC leaves it out of the candidates), so
@@ -64,9 +59,6 @@ class TaskKind(StrEnum):
 
 
 GRASP_TASKS = (TaskKind.GRASP_CLUTTER, TaskKind.GRASP_LARGE)
-#: Grasping: the most a target's clearance takes off the cost of a sequence without a valid
-#: grasp (1 + grasp_step_penalty * H); below 1, so that cost stays above every success's [-].
-CLEARANCE_WEIGHT = 0.5
 
 
 @dataclass(frozen=True)
@@ -83,9 +75,6 @@ class Task:
     #: interactive moving: weight of the squared staging gap [m^2] added to eq. 16 (the
     #: module docstring) [-]; 0 = eq. 16 alone.
     staging_weight: float = 0.5
-    #: grasping: the target clearance [m] at which a sequence without a valid grasp gets the
-    #: whole CLEARANCE_WEIGHT off its cost (the module docstring); 0 = off (eq. 14 alone).
-    grasp_clearance_cap: float = 0.10
 
     def __post_init__(self) -> None:
         if not isinstance(self.kind, TaskKind):
@@ -104,9 +93,6 @@ class Task:
         if not (math.isfinite(self.staging_weight) and self.staging_weight >= 0):
             raise ValueError(f"staging_weight must be finite and >= 0, got "
                              f"{self.staging_weight}")
-        if not (math.isfinite(self.grasp_clearance_cap) and self.grasp_clearance_cap >= 0):
-            raise ValueError(f"grasp_clearance_cap must be finite and >= 0 [m], got "
-                             f"{self.grasp_clearance_cap}")
         if not (math.isfinite(self.grasp_step_penalty) and 0 <= self.grasp_step_penalty < 1):
             raise ValueError(f"grasp_step_penalty must be in [0, 1), got "
                              f"{self.grasp_step_penalty}")
@@ -204,30 +190,6 @@ def _supports(poses: np.ndarray, scene: Scene, index: np.ndarray,
                           np.tile(scene.sizes[index], (k_count, 1)),
                           np.tile(shape_class[index], k_count),
                           direction.reshape(-1, 2)).reshape(k_count, m)
-
-
-def target_clearance(poses: np.ndarray, scene: Scene, target: int) -> np.ndarray:
-    """The target's smallest xy gap to another object: per neighbour, the centre distance less
-    both footprints' support distances along the line between the centres.
-
-    Args:
-        poses: (K, N, 4, 4) float64 object poses, base frame.
-        scene: the shapes (its ``poses`` are not used).
-        target: the target's index.
-
-    Returns:
-        (K,) float64 [m]; negative where footprints overlap, inf for a lone target.
-    """
-    others = np.delete(np.arange(poses.shape[1]), target)
-    if len(others) == 0:
-        return np.full(len(poses), np.inf)
-    centres = poses[..., :2, 3]  # (K, N, 2)
-    offset = centres[:, others] - centres[:, target, None]  # (K, M, 2)
-    distance = np.linalg.norm(offset, axis=-1)
-    direction = offset / np.maximum(distance, 1e-9)[..., None]
-    reach = (_supports(poses, scene, np.full(len(others), target), direction)
-             + _supports(poses, scene, others, -direction))
-    return np.min(distance - reach, axis=1)
 
 
 def staging_gap(poses: np.ndarray, scene: Scene, target: int, goal: np.ndarray) -> np.ndarray:
@@ -344,10 +306,6 @@ def task_cost(task: Task, poses: np.ndarray, scene: Scene, cell: CellGeometry,
             done = planner.terminal_cost(batch, task.target) == 0.0
             cost[rows[done]] = task.grasp_step_penalty * (step + 1)
             open_[rows[done]] = False
-        if task.grasp_clearance_cap > 0 and np.any(open_):
-            clearance = target_clearance(poses[open_, -1], scene, task.target)
-            cost[open_] -= CLEARANCE_WEIGHT * np.clip(clearance / task.grasp_clearance_cap,
-                                                      0.0, 1.0)
     feasible = within_workspace(poses, scene.table_z, cell).all(axis=1)
     if edge_margin > 0:
         if start is None:
