@@ -27,8 +27,10 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
    has a finite cost (the target of interactive moving is exempt: moving it by contact is the
    task). The best remaining sequence's first push is returned.
 6. Stuck rule (``stuck_horizon``, interactive moving only): the target is never pushed, so
-   with horizon 1 a push pays off only where an object already lies behind the target; getting
-   one there takes a push that does not change the cost. When no sequence is predicted to bring
+   with horizon 1 a push pays off only where an object already lies behind the target; on eq.
+   16 alone getting one there takes a push that does not change the cost (the staging term of
+   :mod:`~sqpd_core.planning.costs` gives such a push a cost of its own, so fewer steps are
+   stuck). When no sequence is predicted to bring
    the cost below the current scene's (by the fraction ``stuck_gain``), the step is planned
    again with one push more per sequence, up to ``stuck_horizon`` pushes, until one is; the
    lowest-cost plan of those rounds is returned. In the closed loop (20 trials each) it raised
