@@ -94,14 +94,14 @@ def test_the_adapter_plans_as_the_model_itself(sqpdnet, task: Task, horizon: int
 
 
 def test_the_adapter_serves_the_rounds_of_the_stuck_rule(sqpdnet) -> None:
-    """Interactive moving with the only other cube 18 cm beside the target: no single push
-    helps, plan_push plans the step again with longer sequences (another K), and the adapter
-    answers every round as the model itself does."""
+    """Interactive moving on eq. 16 alone (no staging term) with the only other cube 18 cm
+    beside the target: no single push helps, plan_push plans the step again with longer
+    sequences (another K), and the adapter answers every round as the model itself does."""
     poses = se2_pose(np.array([0.40, 0.40]), np.array([0.0, 0.18]), np.zeros(2))
     sizes = np.full((2, 3), 0.03)
     poses[:, 2, 3] = CELL.table_z + 0.03
     scene = ObjectSet(poses, sizes, np.full(2, 0.2), np.full(2, 0.2), CELL.table_z)
-    task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.30, 0.0),), target=0)
+    task = Task(TaskKind.INTERACTIVE_MOVING, goals=((0.30, 0.0),), target=0, staging_weight=0)
     shape = np.zeros(2, dtype=np.int64)
     direct = plan_push(sqpdnet, scene, shape, task, MPCConfig(), np.random.default_rng(0))
     adapter = ServiceDynamics(_Server(sqpdnet), scene)
