@@ -13,7 +13,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 
-from sqpd_ros.client import ServiceTimeoutError, call_service
+from sqpd_ros.client import ServiceTimeoutError, call_service, first_result
 
 
 @dataclass
@@ -51,19 +51,13 @@ class RosClient:
         seconds is sent again, as a new goal: use it only where a duplicate of the goal would
         not change what the test checks.
         """
-        deadline = time.monotonic() + timeout
-        futures = [client.send_goal_async(goal, feedback_callback=feedback_callback)]
-        resend_at = time.monotonic() + resend_after
-        while not any(f.done() for f in futures):
-            now = time.monotonic()
-            if now > deadline:
-                pytest.fail(f"no goal response within {timeout} s "
-                            f"({len(futures)} attempts)")
-            if now > resend_at:
-                futures.append(client.send_goal_async(goal, feedback_callback=feedback_callback))
-                resend_at = now + resend_after
-            self.executor.spin_once(timeout_sec=0.05)
-        return next(f for f in futures if f.done()).result()
+        try:
+            return first_result(
+                lambda: client.send_goal_async(goal, feedback_callback=feedback_callback),
+                lambda t: self.executor.spin_once(timeout_sec=t), timeout=timeout,
+                resend_after=resend_after, what="the action server (goal request)")
+        except ServiceTimeoutError as error:
+            pytest.fail(str(error))
 
     def parameters(self, node_name: str,
                    timeout: float = 30.0) -> dict[str, tuple[object, ParameterDescriptor]]:
