@@ -30,7 +30,13 @@ from sqpd_core.planning.costs import (
     task_cost,
     task_done,
 )
-from sqpd_core.planning.grasp import GraspConfig, GraspKind, GraspPlanner, grasp_candidates
+from sqpd_core.planning.grasp import (
+    GRASP_IK,
+    GraspConfig,
+    GraspKind,
+    GraspPlanner,
+    grasp_candidates,
+)
 from sqpd_core.planning.gripper import (
     CollisionConfig,
     GripperModel,
@@ -323,6 +329,32 @@ def test_ik_recovers_reachable_hand_poses_within_the_joint_limits(arm_id: str) -
     far = np.eye(4)
     far[:3, 3] = (1.5, 0.0, 0.3)  # beyond the arm's reach
     assert not solve_hand_ik(arm, far, ik_seeds(arm, far), IKConfig()).success
+
+
+@pytest.mark.parametrize("arm_id", ["panda", "fr3"])
+def test_ik_gives_up_a_seed_that_stalls_and_keeps_the_solutions(arm_id: str) -> None:
+    """The stall rule of the grasp checks (GRASP_IK): a target out of reach costs a fraction of
+    the 3 x 150 steps, and reachable targets stay solved (module docstring of ik: 186 of 187
+    on 200 random configurations, panda)."""
+    arm, rng = arm_model(arm_id), np.random.default_rng(5)
+    far = np.eye(4)
+    far[:3, 3] = (1.5, 0.0, 0.3)
+    plain = solve_hand_ik(arm, far, ik_seeds(arm, far), IKConfig())
+    stalled = solve_hand_ik(arm, far, ik_seeds(arm, far), GRASP_IK)
+    assert not plain.success and not stalled.success
+    assert plain.iterations == 3 * IKConfig().max_iterations
+    assert stalled.iterations < plain.iterations / 2
+    lower, upper = np.array(arm.limits.lower), np.array(arm.limits.upper)
+    solved = {"plain": 0, "stall": 0}
+    for _ in range(30):
+        target = arm.hand_pose(rng.uniform(lower, upper))
+        for name, config in (("plain", IKConfig()), ("stall", GRASP_IK)):
+            solved[name] += solve_hand_ik(arm, target, ik_seeds(arm, target), config).success
+    assert solved["plain"] >= 25 and solved["stall"] >= solved["plain"] - 1
+    with pytest.raises(ValueError, match="stall_iterations"):
+        IKConfig(stall_iterations=-1)
+    with pytest.raises(ValueError, match="stall_gain"):
+        IKConfig(stall_gain=1.0)
 
 
 # --- costs -----------------------------------------------------------------------------------

@@ -97,6 +97,13 @@ def test_batch_ik_recovers_reachable_hand_poses(arm_id: str) -> None:
     assert warm.success.mean() > 0.98
     with pytest.raises(ValueError, match="targets but"):
         solve_hand_ik_batch(arm, targets[:2], seeds[:3], IKConfig())
+    # The stall rule, when set, stops rows that stopped converging (off by default).
+    stalled = solve_hand_ik_batch(arm, targets, seeds, IKConfig(stall_iterations=30),
+                                  limit_margin=0.01)
+    failed = ~result.success
+    assert np.all(result.iterations[failed] == IKConfig().max_iterations)
+    assert stalled.iterations[failed].mean() < IKConfig().max_iterations / 2
+    assert stalled.success.sum() >= result.success.sum() - 0.05 * len(targets)
 
 
 # --- Hermite helpers ---------------------------------------------------------------------------

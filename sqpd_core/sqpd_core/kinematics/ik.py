@@ -3,12 +3,23 @@
 The error is the SE(3) logarithm of the hand's pose relative to the target (hand frame), the step
 ``dq = J^T (J J^T + damping^2 I)^-1 e`` with the Jacobian of that logarithm; joints are clipped to
 the arm's position limits after every step, so a returned solution is always within them.
+
+With ``stall_iterations`` set, a seed whose error (position [m] plus orientation [rad]) has not
+fallen below ``1 - stall_gain`` times its best of ``stall_iterations`` iterations before is
+given up: out of reach or pinned at a joint limit, it would spend the whole ``max_iterations``
+without converging. It is off by default and on in the grasp checks
+(:class:`~sqpd_core.planning.grasp.GraspConfig`), where most IK time went into candidates out
+of reach. Measured with 30 iterations and 1 % against the plain cap, on hand poses of random
+configurations over the whole joint range (the three seeds of :func:`ik_seeds`): seed 3, 200
+poses: 186 of the 187 solved stay solved (panda; fr3 181 of 181) with 2.2 times fewer
+iterations; seed 5, 150 poses: 141 of 142; one seed in the batch solver, seed 3: 142 of 145
+(fr3 151 of 153).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -28,10 +39,19 @@ class IKConfig:
     damping: float = 1e-2  # damping factor of the least squares [-]
     position_tolerance: float = 1e-3  # accepted hand position error [m]
     orientation_tolerance: float = 1e-2  # accepted hand orientation error [rad]
+    #: A seed is given up when its error fell by less than ``stall_gain`` over this many
+    #: iterations (module docstring); 0 = never, run to ``max_iterations``.
+    stall_iterations: int = 0
+    stall_gain: float = 0.01  # the fall that counts as progress, fraction of the error [-]
 
     def __post_init__(self) -> None:
         if self.max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
+        if self.stall_iterations < 0:
+            raise ValueError(f"stall_iterations must be >= 0 (0 = off), got "
+                             f"{self.stall_iterations}")
+        if not 0.0 <= self.stall_gain < 1.0:
+            raise ValueError(f"stall_gain must lie in [0, 1), got {self.stall_gain}")
         for name in ("damping", "position_tolerance", "orientation_tolerance"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -46,12 +66,14 @@ class IKResult:
         success: the tolerances are met (and the joints are within limits, always).
         q: (7,) float64 joints [rad], the best found.
         position_error: [m]. orientation_error: [rad].
+        iterations: Jacobian steps taken, over all seeds tried.
     """
 
     success: bool
     q: np.ndarray
     position_error: float
     orientation_error: float
+    iterations: int
 
 
 def ik_seeds(arm: FrankaArm, target: np.ndarray) -> np.ndarray:
@@ -87,6 +109,7 @@ def solve_hand_ik(arm: FrankaArm, target: np.ndarray, seeds: np.ndarray,
 
     Returns:
         The first solution within tolerance, else the best (smallest error) iterate found.
+        A seed stops at a solution, at ``max_iterations`` or when it stalls (module docstring).
     """
     model = arm.model
     data = model.createData()
@@ -96,9 +119,12 @@ def solve_hand_ik(arm: FrankaArm, target: np.ndarray, seeds: np.ndarray,
     lower, upper = np.array(arm.limits.lower), np.array(arm.limits.upper)
     damping = config.damping**2 * np.eye(6)
     best: IKResult | None = None
+    window = config.stall_iterations
+    steps = 0
     for seed in np.asarray(seeds, dtype=np.float64).reshape(-1, NUM_JOINTS):
         q = np.clip(seed, lower, upper)
-        for _ in range(config.max_iterations + 1):
+        lowest: list[float] = []  # this seed's smallest error up to each iteration
+        for iteration in range(config.max_iterations + 1):
             pin.framesForwardKinematics(model, data, q)
             relative = data.oMf[frame].actInv(goal)
             error = pin.log6(relative).vector  # (linear, angular), hand frame
@@ -108,16 +134,23 @@ def solve_hand_ik(arm: FrankaArm, target: np.ndarray, seeds: np.ndarray,
                   and orientation_error <= config.orientation_tolerance)
             if best is None or position_error + orientation_error < (best.position_error
                                                                      + best.orientation_error):
-                best = IKResult(ok, q.copy(), position_error, orientation_error)
+                best = IKResult(ok, q.copy(), position_error, orientation_error, steps)
             if ok:
-                return best
+                return replace(best, iterations=steps)
+            error_sum = position_error + orientation_error
+            lowest.append(min(error_sum, lowest[-1]) if lowest else error_sum)
+            if iteration == config.max_iterations or (
+                    window and iteration >= window
+                    and lowest[-1] > (1.0 - config.stall_gain) * lowest[-1 - window]):
+                break
             jacobian = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL)
             jacobian = pin.Jlog6(relative.inverse()) @ jacobian
             step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping, error)
             q = np.clip(q + step, lower, upper)
+            steps += 1
     if best is None:
         raise ValueError("seeds must hold at least one (7,) configuration")
-    return best
+    return replace(best, iterations=steps)
 
 
 @dataclass(frozen=True)
@@ -128,12 +161,14 @@ class BatchIKResult:
         success: (M,) bool, the tolerances of :class:`IKConfig` are met.
         q: (M, 7) float64 joints [rad], within the arm's limits (the last iterate).
         position_error: (M,) float64 [m]. orientation_error: (M,) float64 [rad].
+        iterations: (M,) int64 Jacobian steps each row took.
     """
 
     success: np.ndarray
     q: np.ndarray
     position_error: np.ndarray
     orientation_error: np.ndarray
+    iterations: np.ndarray
 
 
 def _rotation_vectors(R: np.ndarray) -> np.ndarray:
@@ -163,7 +198,7 @@ def solve_hand_ik_batch(arm: FrankaArm, targets: np.ndarray, seeds: np.ndarray,
     The same step as :func:`solve_hand_ik` with the error and the Jacobian in the base frame
     (hand position error, rotation vector of ``R_target R^T``); joints are clipped to the
     limits (``limit_margin`` inside them) after every step. Rows stop iterating once within
-    tolerance.
+    tolerance or once they stall (module docstring).
 
     Args:
         arm: the kinematic model.
@@ -186,6 +221,9 @@ def solve_hand_ik_batch(arm: FrankaArm, targets: np.ndarray, seeds: np.ndarray,
     active = np.arange(len(q))
     position_error = np.full(len(q), np.inf)
     orientation_error = np.full(len(q), np.inf)
+    window = config.stall_iterations
+    lowest = np.full((iterations + 1, len(q)), np.inf)  # each row's smallest error so far
+    steps = np.zeros(len(q), dtype=np.int64)
     for iteration in range(iterations + 1):
         hand, jacobian = arm.hand_jacobians(q[active])
         goal = targets[active]
@@ -196,13 +234,20 @@ def solve_hand_ik_batch(arm: FrankaArm, targets: np.ndarray, seeds: np.ndarray,
         orientation_error[active] = np.linalg.norm(error[:, 3:], axis=1)
         done = ((position_error[active] <= config.position_tolerance)
                 & (orientation_error[active] <= config.orientation_tolerance))
+        error_sum = position_error[active] + orientation_error[active]
+        lowest[iteration, active] = (np.minimum(error_sum, lowest[iteration - 1, active])
+                                     if iteration else error_sum)
         keep = ~done
+        if window and iteration >= window:
+            keep &= lowest[iteration, active] <= ((1.0 - config.stall_gain)
+                                                  * lowest[iteration - window, active])
         active, jacobian, error = active[keep], jacobian[keep], error[keep]
         if not len(active) or iteration == iterations:
             break
         gram = jacobian @ jacobian.transpose(0, 2, 1) + damping
         step = (jacobian.transpose(0, 2, 1) @ np.linalg.solve(gram, error[:, :, None]))[:, :, 0]
         q[active] = np.clip(q[active] + step, lower, upper)
+        steps[active] += 1
     success = ((position_error <= config.position_tolerance)
                & (orientation_error <= config.orientation_tolerance))
-    return BatchIKResult(success, q, position_error, orientation_error)
+    return BatchIKResult(success, q, position_error, orientation_error, steps)

@@ -52,6 +52,14 @@ from sqpd_core.planning.gripper import CollisionConfig, Scene, sweep_collision, 
 from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
 from sqpd_core.planning.trajectory import MotionConfig, MotionPlanner, PlanFailure
 
+#: IK of the grasp checks: a seed that stalls for 30 iterations is given up
+#: (:mod:`sqpd_core.kinematics.ik`). Most candidates that fail IK are out of reach and used to
+#: run all 3 x 150 iterations. Replayed on the terminal-cost calls recorded from ``sqpd bench
+#: --plan`` (grasping_large, 4 scenes: 2999 predicted scenes; grasping_clutter, 3: 2794), every
+#: scene's verdict stayed the same; grasping_large's checks took 6.5 s instead of 16.1 s
+#: (clutter 2.1 s either way: there most candidates collide before IK).
+GRASP_IK = IKConfig(stall_iterations=30, stall_gain=0.01)
+
 
 class GraspKind(StrEnum):
     """Approach of a grasp."""
@@ -71,7 +79,7 @@ class GraspConfig:
     approach_distance: float = 0.10  # straight approach into the grasp, along hand z [m]
     kinds: tuple[GraspKind, ...] = (GraspKind.TOP, GraspKind.SIDE)  # approaches generated
     arm_id: str = "panda"  # the arm whose IK and joint limits decide feasibility
-    ik: IKConfig = field(default_factory=IKConfig)
+    ik: IKConfig = GRASP_IK  # the hand pose's IK (frozen, shared)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
     #: Extra growth of the target's neighbours (not the target, whose faces the fingers must
     #: reach) on top of ``collision.object_margin`` [m]: a planner on recognised shapes keeps
