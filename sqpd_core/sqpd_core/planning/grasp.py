@@ -47,7 +47,7 @@ from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, CellGeometry
 from sqpd_core.data.objects import ShapeClass, shape_class_from_exponents
 from sqpd_core.geometry import pose_to_pos_quat, received_pose
 from sqpd_core.kinematics.franka import ARM_IDS, NUM_JOINTS, FrankaArm, arm_model
-from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
+from sqpd_core.kinematics.ik import BatchIKResult, IKConfig, ik_seeds, solve_hand_ik_batch
 from sqpd_core.planning.gripper import CollisionConfig, Scene, sweep_collision, table_collision
 from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
 from sqpd_core.planning.trajectory import MotionConfig, MotionPlanner, PlanFailure
@@ -55,9 +55,11 @@ from sqpd_core.planning.trajectory import MotionConfig, MotionPlanner, PlanFailu
 #: IK of the grasp checks: a seed that stalls for 30 iterations is given up
 #: (:mod:`sqpd_core.kinematics.ik`). Most candidates that fail IK are out of reach and used to
 #: run all 3 x 150 iterations. Replayed on the terminal-cost calls recorded from ``sqpd bench
-#: --plan`` (grasping_large, 4 scenes: 2999 predicted scenes; grasping_clutter, 3: 2794), every
-#: scene's verdict stayed the same; grasping_large's checks took 6.5 s instead of 16.1 s
-#: (clutter 2.1 s either way: there most candidates collide before IK).
+#: --plan`` (grasping_large, 4 scenes: 2999 predicted scenes; grasping_clutter, 3: 2794) with
+#: the one-pose solver the checks used then, every scene's verdict stayed the same and
+#: grasping_large's checks took 7.6 s instead of 18.6 s (clutter 2.3 s either way: there most
+#: candidates collide before IK). Batched (:meth:`GraspPlanner.best_grasps`): 4.3 s, 4 more of
+#: the 2999 scenes graspable, none less; clutter 3.1 s, the same verdicts.
 GRASP_IK = IKConfig(stall_iterations=30, stall_gain=0.01)
 
 
@@ -297,7 +299,9 @@ class GraspPlanner:
         """The first valid grasp of ``target`` in each of the K scenes (None where none is).
 
         Candidates are generated per scene (the target's predicted pose), collision-checked
-        in one batch, then IK runs on the collision-free ones in order until one succeeds.
+        in one batch, then IK runs on every collision-free one in one batch (the seeds of
+        :func:`~sqpd_core.kinematics.ik.ik_seeds` in turn); a scene's first reachable
+        candidate, in candidate order, is its grasp.
         With ``executable`` the executed motion must also plan and pass the safety envelope
         (see the module docstring): for the grasp that is carried out, not for the cost of
         predicted scenes (one motion plan per collision-free candidate).
@@ -352,16 +356,33 @@ class GraspPlanner:
         stacked = Scene(scene.poses[owner], scene.sizes, scene.e1, scene.e2, scene.table_z)
         free = ~grasp_collision(stacked, hands, target, self.config)
         first = np.concatenate([[0], np.cumsum(counts)])
-        for k in range(k_count):
-            for c in np.flatnonzero(free[first[k]:first[k + 1]]):
-                hand = per_scene[k].hand[c]
-                result = solve_hand_ik(self.arm, hand, ik_seeds(self.arm, hand), self.config.ik)
-                if result.success and (not executable or self._executable(hand)):
-                    choices[k].append(GraspChoice(hand, result.q, float(per_scene[k].opening[c]),
-                                                  GraspKind(per_scene[k].kind[c])))
-                    if len(choices[k]) == limit:
-                        break
+        candidate = np.arange(len(free)) - first[owner]  # index within its scene's candidates
+        rows = np.flatnonzero(free)
+        if len(rows) == 0:
+            return choices
+        ik = self._reach(hands[rows])
+        for row, ok, q in zip(rows, ik.success, ik.q, strict=True):  # in candidate order
+            k, c = owner[row], candidate[row]
+            if (ok and len(choices[k]) < limit
+                    and (not executable or self._executable(hands[row]))):
+                choices[k].append(GraspChoice(hands[row], q, float(per_scene[k].opening[c]),
+                                              GraspKind(per_scene[k].kind[c])))
         return choices
+
+    def _reach(self, hands: np.ndarray) -> BatchIKResult:
+        """IK of (M, 4, 4) hand poses [m], base frame: the seeds of :func:`ik_seeds` in turn,
+        each on the rows the ones before did not solve (one batch per seed)."""
+        seeds = np.stack([ik_seeds(self.arm, hand) for hand in hands])  # (M, S, 7)
+        result = solve_hand_ik_batch(self.arm, hands, seeds[:, 0], self.config.ik)
+        for s in range(1, seeds.shape[1]):
+            rows = np.flatnonzero(~result.success)
+            if len(rows) == 0:
+                break
+            retry = solve_hand_ik_batch(self.arm, hands[rows], seeds[rows, s], self.config.ik)
+            for name in ("success", "q", "position_error", "orientation_error"):
+                getattr(result, name)[rows] = getattr(retry, name)
+            result.iterations[rows] += retry.iterations
+        return result
 
     def terminal_cost(self, scene: Scene, target: int, executable: bool = False) -> np.ndarray:
         """Eq. 14 for each of the K scenes: (K,) float64, 0 with a valid grasp, else 1
