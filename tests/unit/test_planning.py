@@ -17,7 +17,7 @@ from sqpd_core.dynamics.registry import create_backend
 from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
 from sqpd_core.geometry import pose_to_pos_quat, received_pose, se2_pose
 from sqpd_core.kinematics.franka import arm_model
-from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik
+from sqpd_core.kinematics.ik import IKConfig, solve_hand_ik_seeded
 from sqpd_core.planning.costs import (
     EDGE_TOLERANCE,
     Task,
@@ -317,40 +317,36 @@ def test_the_neighbour_margin_keeps_room_to_the_neighbours_only() -> None:
 def test_ik_recovers_reachable_hand_poses_within_the_joint_limits(arm_id: str) -> None:
     arm, rng = arm_model(arm_id), np.random.default_rng(3)
     lower, upper = np.array(arm.limits.lower), np.array(arm.limits.upper)
-    solved = 0
-    for _ in range(20):
-        target = arm.hand_pose(rng.uniform(lower, upper))
-        result = solve_hand_ik(arm, target, ik_seeds(arm, target), IKConfig())
-        assert arm.within_limits(result.q)
-        if result.success:
-            solved += 1
-            np.testing.assert_allclose(arm.hand_pose(result.q)[:3, 3], target[:3, 3], atol=1e-3)
-    assert solved >= 17
+    targets = np.array([arm.hand_pose(rng.uniform(lower, upper)) for _ in range(20)])
+    result = solve_hand_ik_seeded(arm, targets, IKConfig())
+    assert all(arm.within_limits(q) for q in result.q)
+    assert result.success.sum() >= 17
+    reached = arm.hand_poses(result.q[result.success])
+    np.testing.assert_allclose(reached[:, :3, 3], targets[result.success, :3, 3], atol=1e-3)
     far = np.eye(4)
     far[:3, 3] = (1.5, 0.0, 0.3)  # beyond the arm's reach
-    assert not solve_hand_ik(arm, far, ik_seeds(arm, far), IKConfig()).success
+    assert not solve_hand_ik_seeded(arm, far[None], IKConfig()).success[0]
 
 
 @pytest.mark.parametrize("arm_id", ["panda", "fr3"])
 def test_ik_gives_up_a_seed_that_stalls_and_keeps_the_solutions(arm_id: str) -> None:
     """The stall rule of the grasp checks (GRASP_IK): a target out of reach costs a fraction of
-    the 3 x 150 steps, and reachable targets stay solved (module docstring of ik: 186 of 187
+    the 3 x 150 steps, and reachable targets stay solved (module docstring of ik: 189 of 190
     on 200 random configurations, panda)."""
     arm, rng = arm_model(arm_id), np.random.default_rng(5)
     far = np.eye(4)
     far[:3, 3] = (1.5, 0.0, 0.3)
-    plain = solve_hand_ik(arm, far, ik_seeds(arm, far), IKConfig())
-    stalled = solve_hand_ik(arm, far, ik_seeds(arm, far), GRASP_IK)
-    assert not plain.success and not stalled.success
-    assert plain.iterations == 3 * IKConfig().max_iterations
-    assert stalled.iterations < plain.iterations / 2
+    plain = solve_hand_ik_seeded(arm, far[None], IKConfig())
+    stalled = solve_hand_ik_seeded(arm, far[None], GRASP_IK)
+    assert not plain.success[0] and not stalled.success[0]
+    assert plain.iterations[0] == 3 * IKConfig().max_iterations
+    assert stalled.iterations[0] < plain.iterations[0] / 2
     lower, upper = np.array(arm.limits.lower), np.array(arm.limits.upper)
-    solved = {"plain": 0, "stall": 0}
-    for _ in range(30):
-        target = arm.hand_pose(rng.uniform(lower, upper))
-        for name, config in (("plain", IKConfig()), ("stall", GRASP_IK)):
-            solved[name] += solve_hand_ik(arm, target, ik_seeds(arm, target), config).success
-    assert solved["plain"] >= 25 and solved["stall"] >= solved["plain"] - 1
+    targets = np.array([arm.hand_pose(rng.uniform(lower, upper)) for _ in range(30)])
+    solved = {name: solve_hand_ik_seeded(arm, targets, config).success
+              for name, config in (("plain", IKConfig()), ("stall", GRASP_IK))}
+    assert solved["plain"].sum() >= 25
+    assert (solved["plain"] & ~solved["stall"]).sum() <= 1
     with pytest.raises(ValueError, match="stall_iterations"):
         IKConfig(stall_iterations=-1)
     with pytest.raises(ValueError, match="stall_gain"):

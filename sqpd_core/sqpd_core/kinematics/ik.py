@@ -1,28 +1,29 @@
-"""Inverse kinematics of the Franka hand: damped least squares on the pinocchio model.
+"""Inverse kinematics of the Franka hand: vectorised damped least squares on the arm model.
 
-The error is the SE(3) logarithm of the hand's pose relative to the target (hand frame), the step
-``dq = J^T (J J^T + damping^2 I)^-1 e`` with the Jacobian of that logarithm; joints are clipped to
-the arm's position limits after every step, so a returned solution is always within them.
+The error is the hand's position error and the rotation vector of ``R_target R^T`` (base
+frame), the step ``dq = J^T (J J^T + damping^2 I)^-1 e`` with the hand's geometric Jacobian
+(:meth:`~sqpd_core.kinematics.franka.FrankaArm.hand_jacobians`); joints are clipped to the arm's
+position limits after every step, so a returned solution is always within them. Many targets
+are solved at once (:func:`solve_hand_ik_batch`), each row stopping at its tolerance;
+:func:`solve_hand_ik_seeded` tries the seeds of :func:`ik_seeds` in turn.
 
-With ``stall_iterations`` set, a seed whose error (position [m] plus orientation [rad]) has not
+With ``stall_iterations`` set, a row whose error (position [m] plus orientation [rad]) has not
 fallen below ``1 - stall_gain`` times its best of ``stall_iterations`` iterations before is
 given up: out of reach or pinned at a joint limit, it would spend the whole ``max_iterations``
 without converging. It is off by default and on in the grasp checks
-(:class:`~sqpd_core.planning.grasp.GraspConfig`), where most IK time went into candidates out
-of reach. Measured with 30 iterations and 1 % against the plain cap, on hand poses of random
-configurations over the whole joint range (the three seeds of :func:`ik_seeds`): seed 3, 200
-poses: 186 of the 187 solved stay solved (panda; fr3 181 of 181) with 2.2 times fewer
-iterations; seed 5, 150 poses: 141 of 142; one seed in the batch solver, seed 3: 142 of 145
-(fr3 151 of 153).
+(:data:`~sqpd_core.planning.grasp.GRASP_IK`), where most IK time went into candidates out of
+reach. Measured with 30 iterations and 1 % against the plain cap, on hand poses of random
+configurations over the whole joint range (:func:`solve_hand_ik_seeded`): seed 3, 200 poses:
+189 of the 190 solved stay solved (panda; fr3 181 of 182), with 2.3 (fr3 2.2) times fewer
+iterations; seed 5, 150 poses: 145 of 145.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from sqpd_core.geometry import matrix_to_quat
 from sqpd_core.kinematics.franka import NUM_JOINTS, FrankaArm
@@ -58,24 +59,6 @@ class IKConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
 
 
-@dataclass(frozen=True)
-class IKResult:
-    """Outcome of :func:`solve_hand_ik`.
-
-    Attributes:
-        success: the tolerances are met (and the joints are within limits, always).
-        q: (7,) float64 joints [rad], the best found.
-        position_error: [m]. orientation_error: [rad].
-        iterations: Jacobian steps taken, over all seeds tried.
-    """
-
-    success: bool
-    q: np.ndarray
-    position_error: float
-    orientation_error: float
-    iterations: int
-
-
 def ik_seeds(arm: FrankaArm, target: np.ndarray) -> np.ndarray:
     """Start configurations for a hand target: the ready pose turned towards the target.
 
@@ -95,62 +78,6 @@ def ik_seeds(arm: FrankaArm, target: np.ndarray) -> np.ndarray:
     spin = (spin + math.pi / 2) % math.pi - math.pi / 2  # the hand is symmetric under pi
     seeds[:, 6] = spin + np.array([0.0, math.pi / 2, -math.pi / 2])
     return np.clip(seeds, arm.limits.lower, arm.limits.upper)
-
-
-def solve_hand_ik(arm: FrankaArm, target: np.ndarray, seeds: np.ndarray,
-                  config: IKConfig) -> IKResult:
-    """Joints that put ``<arm_id>_hand`` at ``target``, tried from each seed in turn.
-
-    Args:
-        arm: the kinematic model (its joint limits bound every iterate).
-        target: (4, 4) float64 hand pose, base frame [m].
-        seeds: (S, 7) float64 start configurations [rad].
-        config: iteration count, damping and tolerances.
-
-    Returns:
-        The first solution within tolerance, else the best (smallest error) iterate found.
-        A seed stops at a solution, at ``max_iterations`` or when it stalls (module docstring).
-    """
-    model = arm.model
-    data = model.createData()
-    frame = model.getFrameId(arm.hand_frame)
-    goal = pin.SE3(np.asarray(target[:3, :3], dtype=np.float64),
-                   np.asarray(target[:3, 3], dtype=np.float64))
-    lower, upper = np.array(arm.limits.lower), np.array(arm.limits.upper)
-    damping = config.damping**2 * np.eye(6)
-    best: IKResult | None = None
-    window = config.stall_iterations
-    steps = 0
-    for seed in np.asarray(seeds, dtype=np.float64).reshape(-1, NUM_JOINTS):
-        q = np.clip(seed, lower, upper)
-        lowest: list[float] = []  # this seed's smallest error up to each iteration
-        for iteration in range(config.max_iterations + 1):
-            pin.framesForwardKinematics(model, data, q)
-            relative = data.oMf[frame].actInv(goal)
-            error = pin.log6(relative).vector  # (linear, angular), hand frame
-            position_error = float(np.linalg.norm(relative.translation))
-            orientation_error = float(np.linalg.norm(error[3:]))
-            ok = (position_error <= config.position_tolerance
-                  and orientation_error <= config.orientation_tolerance)
-            if best is None or position_error + orientation_error < (best.position_error
-                                                                     + best.orientation_error):
-                best = IKResult(ok, q.copy(), position_error, orientation_error, steps)
-            if ok:
-                return replace(best, iterations=steps)
-            error_sum = position_error + orientation_error
-            lowest.append(min(error_sum, lowest[-1]) if lowest else error_sum)
-            if iteration == config.max_iterations or (
-                    window and iteration >= window
-                    and lowest[-1] > (1.0 - config.stall_gain) * lowest[-1 - window]):
-                break
-            jacobian = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL)
-            jacobian = pin.Jlog6(relative.inverse()) @ jacobian
-            step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping, error)
-            q = np.clip(q + step, lower, upper)
-            steps += 1
-    if best is None:
-        raise ValueError("seeds must hold at least one (7,) configuration")
-    return replace(best, iterations=steps)
 
 
 @dataclass(frozen=True)
@@ -195,10 +122,8 @@ def solve_hand_ik_batch(arm: FrankaArm, targets: np.ndarray, seeds: np.ndarray,
                         limit_margin: float = 0.0) -> BatchIKResult:
     """Vectorised damped least squares: M hand targets from M seeds at once.
 
-    The same step as :func:`solve_hand_ik` with the error and the Jacobian in the base frame
-    (hand position error, rotation vector of ``R_target R^T``); joints are clipped to the
-    limits (``limit_margin`` inside them) after every step. Rows stop iterating once within
-    tolerance or once they stall (module docstring).
+    Joints are clipped to the limits (``limit_margin`` inside them) after every step. Rows stop
+    iterating once within tolerance or once they stall (module docstring).
 
     Args:
         arm: the kinematic model.
@@ -251,3 +176,32 @@ def solve_hand_ik_batch(arm: FrankaArm, targets: np.ndarray, seeds: np.ndarray,
     success = ((position_error <= config.position_tolerance)
                & (orientation_error <= config.orientation_tolerance))
     return BatchIKResult(success, q, position_error, orientation_error, steps)
+
+
+def solve_hand_ik_seeded(arm: FrankaArm, targets: np.ndarray, config: IKConfig,
+                         limit_margin: float = 0.0) -> BatchIKResult:
+    """M hand targets from the seeds of :func:`ik_seeds` in turn, each seed batched over the
+    rows the ones before did not solve.
+
+    Args:
+        targets: (M, 4, 4) float64 hand poses, base frame [m].
+        config, limit_margin: as in :func:`solve_hand_ik_batch`.
+
+    Returns:
+        Per row the first seed's solution, else the last seed's iterate; ``iterations`` summed
+        over the seeds tried.
+    """
+    targets = np.asarray(targets, dtype=np.float64).reshape(-1, 4, 4)
+    seeds = (np.stack([ik_seeds(arm, target) for target in targets]) if len(targets)
+             else np.zeros((0, 3, NUM_JOINTS)))
+    result = solve_hand_ik_batch(arm, targets, seeds[:, 0], config, limit_margin=limit_margin)
+    for s in range(1, seeds.shape[1]):
+        rows = np.flatnonzero(~result.success)
+        if len(rows) == 0:
+            break
+        retry = solve_hand_ik_batch(arm, targets[rows], seeds[rows, s], config,
+                                    limit_margin=limit_margin)
+        for name in ("success", "q", "position_error", "orientation_error"):
+            getattr(result, name)[rows] = getattr(retry, name)
+        result.iterations[rows] += retry.iterations
+    return result

@@ -47,7 +47,7 @@ from sqpd_core.cell import DEFAULT_CAPTURE_JOINTS, CellGeometry
 from sqpd_core.data.objects import ShapeClass, shape_class_from_exponents
 from sqpd_core.geometry import pose_to_pos_quat, received_pose
 from sqpd_core.kinematics.franka import ARM_IDS, NUM_JOINTS, FrankaArm, arm_model
-from sqpd_core.kinematics.ik import BatchIKResult, IKConfig, ik_seeds, solve_hand_ik_batch
+from sqpd_core.kinematics.ik import IKConfig, solve_hand_ik_seeded
 from sqpd_core.planning.gripper import CollisionConfig, Scene, sweep_collision, table_collision
 from sqpd_core.planning.safety import SafetyConfig, SafetyEnvelope
 from sqpd_core.planning.trajectory import MotionConfig, MotionPlanner, PlanFailure
@@ -299,8 +299,8 @@ class GraspPlanner:
         """The first valid grasp of ``target`` in each of the K scenes (None where none is).
 
         Candidates are generated per scene (the target's predicted pose), collision-checked
-        in one batch, then IK runs on every collision-free one in one batch (the seeds of
-        :func:`~sqpd_core.kinematics.ik.ik_seeds` in turn); a scene's first reachable
+        in one batch, then IK runs on every collision-free one in one batch
+        (:func:`~sqpd_core.kinematics.ik.solve_hand_ik_seeded`); a scene's first reachable
         candidate, in candidate order, is its grasp.
         With ``executable`` the executed motion must also plan and pass the safety envelope
         (see the module docstring): for the grasp that is carried out, not for the cost of
@@ -360,7 +360,7 @@ class GraspPlanner:
         rows = np.flatnonzero(free)
         if len(rows) == 0:
             return choices
-        ik = self._reach(hands[rows])
+        ik = solve_hand_ik_seeded(self.arm, hands[rows], self.config.ik)
         for row, ok, q in zip(rows, ik.success, ik.q, strict=True):  # in candidate order
             k, c = owner[row], candidate[row]
             if (ok and len(choices[k]) < limit
@@ -368,21 +368,6 @@ class GraspPlanner:
                 choices[k].append(GraspChoice(hands[row], q, float(per_scene[k].opening[c]),
                                               GraspKind(per_scene[k].kind[c])))
         return choices
-
-    def _reach(self, hands: np.ndarray) -> BatchIKResult:
-        """IK of (M, 4, 4) hand poses [m], base frame: the seeds of :func:`ik_seeds` in turn,
-        each on the rows the ones before did not solve (one batch per seed)."""
-        seeds = np.stack([ik_seeds(self.arm, hand) for hand in hands])  # (M, S, 7)
-        result = solve_hand_ik_batch(self.arm, hands, seeds[:, 0], self.config.ik)
-        for s in range(1, seeds.shape[1]):
-            rows = np.flatnonzero(~result.success)
-            if len(rows) == 0:
-                break
-            retry = solve_hand_ik_batch(self.arm, hands[rows], seeds[rows, s], self.config.ik)
-            for name in ("success", "q", "position_error", "orientation_error"):
-                getattr(result, name)[rows] = getattr(retry, name)
-            result.iterations[rows] += retry.iterations
-        return result
 
     def terminal_cost(self, scene: Scene, target: int, executable: bool = False) -> np.ndarray:
         """Eq. 14 for each of the K scenes: (K,) float64, 0 with a valid grasp, else 1

@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sqpd_core.kinematics.franka import NUM_JOINTS, FrankaArm, arm_model
-from sqpd_core.kinematics.ik import IKConfig, ik_seeds, solve_hand_ik_batch
+from sqpd_core.kinematics.ik import IKConfig, solve_hand_ik_batch, solve_hand_ik_seeded
 from sqpd_core.planning.gripper import GripperModel, PushToolConfig, push_hand_poses
 
 __all__ = ["GRASP_PHASES", "PUSH_PHASES", "ArmTrajectory", "GraspMotion", "MotionConfig",
@@ -464,14 +464,9 @@ class MotionPlanner:
         targets[:, :, :3, :3] = R[:, None]
         targets[:, :, :3, 3] = points
         joints = np.zeros((k, w, NUM_JOINTS))
-        seeds = np.stack([ik_seeds(self.arm, targets[i, 0]) for i in range(k)])
-        alive = np.zeros(k, dtype=bool)
-        for s in range(seeds.shape[1]):
-            todo = np.flatnonzero(~alive)
-            result = solve_hand_ik_batch(self.arm, targets[todo, 0], seeds[todo, s], cfg.ik,
-                                         limit_margin=cfg.limit_margin)
-            joints[todo, 0] = result.q
-            alive[todo] = result.success
+        first = solve_hand_ik_seeded(self.arm, targets[:, 0], cfg.ik, cfg.limit_margin)
+        joints[:, 0] = first.q
+        alive = first.success.copy()
         failures: list[PlanFailure | None] = [
             None if good else PlanFailure(f"ik_{labels[0]}", f"no IK solution for the {labels[0]} "
                                           f"pose at {np.round(points[i, 0], 4).tolist()} m")
