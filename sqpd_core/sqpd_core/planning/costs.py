@@ -179,13 +179,13 @@ def interactive_moving_cost(poses: np.ndarray, target: int, goal: np.ndarray) ->
     return np.sum((poses[:, -1, target, :2, 3] - goal) ** 2, axis=-1)
 
 
-def _supports(poses: np.ndarray, scene: Scene, index: np.ndarray,
+def _supports(poses: np.ndarray, scene: Scene, shape_class: np.ndarray, index: np.ndarray,
               direction: np.ndarray) -> np.ndarray:
     """(K, M) float64 [m]: the support distance of object ``index[m]``'s footprint in scene k
     along ``direction[k, m]`` (K, M, 2 unit vectors, xy), for poses (K, N, 4, 4) (boxes and
-    cylinders of the scene's sizes, ``push_sampler.paired_support``)."""
+    cylinders of the scene's sizes and the (N,) ``shape_class``,
+    ``push_sampler.paired_support``)."""
     k_count, m = direction.shape[:2]
-    shape_class = shape_class_from_exponents(scene.e1, scene.e2)
     return paired_support(poses[:, index].reshape(-1, 4, 4),
                           np.tile(scene.sizes[index], (k_count, 1)),
                           np.tile(shape_class[index], k_count),
@@ -211,9 +211,10 @@ def staging_gap(poses: np.ndarray, scene: Scene, target: int, goal: np.ndarray) 
     centres = poses[..., :2, 3]  # (K, N, 2)
     toward = goal[None] - centres[:, target]  # (K, 2)
     toward /= np.maximum(np.linalg.norm(toward, axis=-1), 1e-9)[:, None]
+    shape_class = shape_class_from_exponents(scene.e1, scene.e2)
     u = np.broadcast_to(toward[:, None], (len(poses), len(others), 2))
-    reach = (_supports(poses, scene, np.full(len(others), target), -u)
-             + _supports(poses, scene, others, u))
+    reach = (_supports(poses, scene, shape_class, np.array([target]), -toward[:, None])
+             + _supports(poses, scene, shape_class, others, u))  # (K, M)
     stage = centres[:, target, None] - u * reach[..., None]  # (K, M, 2)
     return np.min(np.linalg.norm(centres[:, others] - stage, axis=-1), axis=1)
 
