@@ -36,6 +36,7 @@ from sqpd_core.planning.grasp import (
     GraspKind,
     GraspPlanner,
     grasp_candidates,
+    scene_grasp_candidates,
 )
 from sqpd_core.planning.gripper import (
     CollisionConfig,
@@ -215,6 +216,29 @@ def test_grasps_across_a_cylinders_round_section_close_through_its_axis() -> Non
     side = ~top & np.isclose(cylinder.opening, 0.1)
     assert not side.any()  # 10 cm does not fit the hand
     assert len(cylinder) < len(box)
+
+
+def test_the_candidates_of_k_scenes_are_those_of_each_scene() -> None:
+    """scene_grasp_candidates (the grasp checks' batch) gives each pose what grasp_candidates
+    gives it alone, in the same order; poses with different up axes are refused."""
+    config, rng = GraspConfig(), np.random.default_rng(7)
+    size = np.array([0.025, 0.03, 0.045])
+    poses = se2_pose(rng.uniform(0.3, 0.6, 5), rng.uniform(-0.2, 0.2, 5),
+                     rng.uniform(-np.pi, np.pi, 5))
+    poses[:, 2, 3] = TABLE_Z + size[2]
+    for shape in (ShapeClass.BOX, ShapeClass.CYLINDER):
+        batch = scene_grasp_candidates(poses, size, shape, config)
+        assert batch.hand.shape == (5, len(batch), 4, 4)
+        for k in range(5):
+            alone = grasp_candidates(poses[k], size, shape, config)
+            np.testing.assert_array_equal(batch.hand[k], alone.hand)
+            np.testing.assert_array_equal(batch.tcp[k], alone.tcp)
+            np.testing.assert_array_equal(batch.opening, alone.opening)
+            assert list(batch.kind) == list(alone.kind)
+    lying = poses.copy()
+    lying[1, :3, :3] = lying[1, :3, :3] @ np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    with pytest.raises(ValueError, match="one up axis"):
+        scene_grasp_candidates(lying, size, ShapeClass.BOX, config)
 
 
 def test_an_executable_grasp_also_reaches_its_approach_point(planner: GraspPlanner) -> None:

@@ -126,11 +126,11 @@ class GraspConfig:
 
 @dataclass(frozen=True)
 class GraspCandidates:
-    """C grasps of one object, base frame.
+    """C grasps of one object, base frame, in one scene or (leading axis K) in each of K scenes.
 
     Attributes:
-        hand: (C, 4, 4) float64 hand poses (``<arm_id>_hand``) at the grasp.
-        tcp: (C, 3) float64 tool-tip positions [m].
+        hand: (C, 4, 4) or (K, C, 4, 4) float64 hand poses (``<arm_id>_hand``) at the grasp.
+        tcp: (C, 3) or (K, C, 3) float64 tool-tip positions [m].
         opening: (C,) float64 distance between the antipodal contacts [m].
         kind: (C,) object array of GraspKind.
     """
@@ -146,19 +146,24 @@ class GraspCandidates:
 
 def _hand_poses(approach: np.ndarray, closing: np.ndarray, tcp: np.ndarray,
                 tcp_offset: float) -> np.ndarray:
-    """(C, 4, 4) float64 hand poses with z = ``approach``, y = ``closing`` (C, 3) (unit,
-    orthogonal), tool tip at ``tcp`` (C, 3) [m]."""
-    poses = np.tile(np.eye(4), (len(tcp), 1, 1))
-    poses[:, :3, 0] = np.cross(closing, approach)
-    poses[:, :3, 1] = closing
-    poses[:, :3, 2] = approach
-    poses[:, :3, 3] = tcp - tcp_offset * approach
+    """(..., 4, 4) float64 hand poses with z = ``approach``, y = ``closing`` (..., 3) (unit,
+    orthogonal), tool tip at ``tcp`` (..., 3) [m]."""
+    poses = np.broadcast_to(np.eye(4), (*tcp.shape[:-1], 4, 4)).copy()
+    poses[..., :3, 0] = np.cross(closing, approach)
+    poses[..., :3, 1] = closing
+    poses[..., :3, 2] = approach
+    poses[..., :3, 3] = tcp - tcp_offset * approach
     return poses
+
+
+def up_axes(poses: np.ndarray) -> np.ndarray:
+    """(K,) int64: each pose's body axis closest to vertical (its *up* axis), poses (K, 4, 4)."""
+    return np.argmax(np.abs(poses[:, 2, :3]), axis=1)
 
 
 def grasp_candidates(pose: np.ndarray, size: np.ndarray, shape: ShapeClass,
                      config: GraspConfig) -> GraspCandidates:
-    """The rule-based candidates of the module docstring for one object.
+    """The rule-based candidates of the module docstring for one object in one scene.
 
     Args:
         pose: (4, 4) float64 object pose, base frame (superquadric body frame).
@@ -168,15 +173,38 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, shape: ShapeClass,
     Returns:
         Up to 60 candidates (none when the object is wider than ``max_opening`` every way).
     """
-    R, centre = pose[:3, :3], pose[:3, 3]
-    up = int(np.argmax(np.abs(R[2])))
+    batch = scene_grasp_candidates(pose[None], size, shape, config)
+    return GraspCandidates(batch.hand[0], batch.tcp[0], batch.opening, batch.kind)
+
+
+def scene_grasp_candidates(poses: np.ndarray, size: np.ndarray, shape: ShapeClass,
+                           config: GraspConfig) -> GraspCandidates:
+    """:func:`grasp_candidates` of one object in each of K scenes at once.
+
+    Which candidates an object has (approaches, closing axes, offsets) depends on its size,
+    shape and up axis only, so K poses with the same up axis share them, in the same order.
+
+    Args:
+        poses: (K, 4, 4) float64 object poses, base frame, all with the same up axis
+            (:func:`up_axes`).
+
+    Returns:
+        Hands and tool tips (K, C, ...), openings and kinds (C,).
+    """
+    ups = up_axes(poses)
+    if len(ups) == 0 or np.any(ups != ups[0]):
+        raise ValueError(f"poses must be K >= 1 poses with one up axis, got up axes {ups}")
+    k_count = len(poses)
+    R, centre = poses[:, :3, :3], poses[:, :3, 3]
+    up = int(ups[0])
     flat = [a for a in range(3) if a != up]
-    axes = {a: R[:, a] for a in range(3)}
+    axes = {a: R[:, :, a] for a in range(3)}  # (K, 3) each
     for a in flat:  # the horizontal body axes, projected onto the table plane
-        v = np.array([axes[a][0], axes[a][1], 0.0])
-        axes[a] = v / np.linalg.norm(v)
-    axes[up] = np.array([0.0, 0.0, 1.0])
-    top = centre[2] + size[up]
+        v = axes[a].copy()
+        v[:, 2] = 0.0
+        axes[a] = v / np.linalg.norm(v, axis=1, keepdims=True)
+    axes[up] = np.tile([0.0, 0.0, 1.0], (k_count, 1))
+    top = centre[:, 2] + size[up]
     tcp_offset = config.collision.gripper.tcp_offset
     offsets = np.linspace(-1.0, 1.0, config.num_offsets) * config.offset_fraction
     if config.num_offsets == 1:
@@ -184,7 +212,8 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, shape: ShapeClass,
     approaches, closings, tcps, openings, kinds = [], [], [], [], []
 
     def add(approach: np.ndarray, across: list[int], base: np.ndarray, kind: GraspKind) -> None:
-        """Grasps closing along each body axis of ``across`` narrow enough for the hand."""
+        """Grasps closing along each body axis of ``across`` narrow enough for the hand
+        (``approach`` and ``base``: (K, 3))."""
         for closing in (a for a in across if 2 * size[a] <= config.max_opening):
             (slide,) = [a for a in across if a != closing]
             # Across a round section the contacts are antipodal only on the axis: off it the
@@ -202,22 +231,22 @@ def grasp_candidates(pose: np.ndarray, size: np.ndarray, shape: ShapeClass,
 
     if GraspKind.TOP in config.kinds:
         depth = min(config.grasp_depth, size[up])
-        add(np.array([0.0, 0.0, -1.0]), flat, np.array([*centre[:2], top - depth]),
-            GraspKind.TOP)
+        add(np.tile([0.0, 0.0, -1.0], (k_count, 1)), flat,
+            np.column_stack([centre[:, :2], top - depth]), GraspKind.TOP)
     if GraspKind.SIDE in config.kinds:
         for a in flat:
             (other,) = [b for b in flat if b != a]
             for sign in (1.0, -1.0):
                 normal = sign * axes[a]
                 depth = min(config.grasp_depth, size[a])
-                base = np.array([*centre[:2], centre[2]]) + (size[a] - depth) * normal
-                add(-normal, [other, up], base, GraspKind.SIDE)
+                add(-normal, [other, up], centre + (size[a] - depth) * normal, GraspKind.SIDE)
     if not tcps:
-        return GraspCandidates(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros(0),
-                               np.zeros(0, dtype=object))
-    hands = _hand_poses(np.array(approaches), np.array(closings), np.array(tcps), tcp_offset)
-    return GraspCandidates(hands, np.array(tcps), np.array(openings),
-                           np.array(kinds, dtype=object))
+        return GraspCandidates(np.zeros((k_count, 0, 4, 4)), np.zeros((k_count, 0, 3)),
+                               np.zeros(0), np.zeros(0, dtype=object))
+    tcp = np.stack(tcps, axis=1)  # (K, C, 3)
+    hands = _hand_poses(np.stack(approaches, axis=1), np.stack(closings, axis=1), tcp,
+                        tcp_offset)
+    return GraspCandidates(hands, tcp, np.array(openings), np.array(kinds, dtype=object))
 
 
 def grasp_collision(scene: Scene, hand: np.ndarray, target: int,
@@ -298,8 +327,8 @@ class GraspPlanner:
                     executable: bool = False) -> list[GraspChoice | None]:
         """The first valid grasp of ``target`` in each of the K scenes (None where none is).
 
-        Candidates are generated per scene (the target's predicted pose), collision-checked
-        in one batch, then IK runs on every collision-free one in one batch
+        Candidates are generated for the target's predicted pose in every scene at once
+        (:func:`scene_grasp_candidates`, per up axis), collision-checked in one batch, then IK runs on every collision-free one in one batch
         (:func:`~sqpd_core.kinematics.ik.solve_hand_ik_seeded`); a scene's first reachable
         candidate, in candidate order, is its grasp.
         With ``executable`` the executed motion must also plan and pass the safety envelope
@@ -345,8 +374,15 @@ class GraspPlanner:
         """The body of :meth:`_valid`."""
         k_count = scene.poses.shape[0]
         shape = ShapeClass(int(shape_class_from_exponents(scene.e1[target], scene.e2[target])))
-        per_scene = [grasp_candidates(scene.poses[k, target], scene.sizes[target], shape,
-                                      self.config) for k in range(k_count)]
+        per_scene: list[GraspCandidates] = [GraspCandidates(*(np.zeros(0),) * 4)] * k_count
+        ups = up_axes(scene.poses[:, target])
+        for up in np.unique(ups):  # scenes whose target shares an up axis share candidates
+            rows = np.flatnonzero(ups == up)
+            batch = scene_grasp_candidates(scene.poses[rows, target], scene.sizes[target], shape,
+                                           self.config)
+            for i, k in enumerate(rows):
+                per_scene[k] = GraspCandidates(batch.hand[i], batch.tcp[i], batch.opening,
+                                               batch.kind)
         counts = np.array([len(c) for c in per_scene])
         choices: list[list[GraspChoice]] = [[] for _ in range(k_count)]
         if counts.sum() == 0:
