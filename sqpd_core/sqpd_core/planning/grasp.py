@@ -58,8 +58,9 @@ from sqpd_core.planning.trajectory import MotionConfig, MotionPlanner, PlanFailu
 #: --plan`` (grasping_large, 4 scenes: 2999 predicted scenes; grasping_clutter, 3: 2794) with
 #: the one-pose solver the checks used then, every scene's verdict stayed the same and
 #: grasping_large's checks took 7.6 s instead of 18.6 s (clutter 2.3 s either way: there most
-#: candidates collide before IK). Batched (:meth:`GraspPlanner.best_grasps`): 4.3 s, 4 more of
-#: the 2999 scenes graspable, none less; clutter 3.1 s, the same verdicts.
+#: candidates collide before IK). Batched (:meth:`GraspPlanner.best_grasps`), 4 more of the
+#: 2999 scenes are graspable, none less, and clutter's verdicts are the same (README, planning
+#: time per MPC step).
 GRASP_IK = IKConfig(stall_iterations=30, stall_gain=0.01)
 
 
