@@ -329,12 +329,13 @@ class GraspPlanner:
         """The first valid grasp of ``target`` in each of the K scenes (None where none is).
 
         Candidates are generated for the target's predicted pose in every scene at once
-        (:func:`scene_grasp_candidates`, per up axis), collision-checked in one batch, then IK runs on every collision-free one in one batch
-        (:func:`~sqpd_core.kinematics.ik.solve_hand_ik_seeded`); a scene's first reachable
-        candidate, in candidate order, is its grasp.
-        With ``executable`` the executed motion must also plan and pass the safety envelope
-        (see the module docstring): for the grasp that is carried out, not for the cost of
-        predicted scenes (one motion plan per collision-free candidate).
+        (:func:`scene_grasp_candidates`, per up axis) and collision-checked in one batch; IK
+        then runs on every collision-free one in one batch
+        (:func:`~sqpd_core.kinematics.ik.solve_hand_ik_seeded`), and a scene's first reachable
+        candidate, in candidate order, is its grasp. With ``executable`` the executed motion
+        must also plan and pass the safety envelope (see the module docstring): for the grasp
+        that is carried out, not for the cost of predicted scenes (one motion plan per
+        collision-free candidate).
         """
         return [c[0] if c else None for c in self._valid(scene, target, executable, 1)]
 
