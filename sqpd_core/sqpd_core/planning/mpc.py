@@ -53,7 +53,7 @@ from sqpd_core.cell import CellGeometry
 from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
 from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
 from sqpd_core.planning.costs import Task, TaskKind, task_cost
-from sqpd_core.planning.grasp import GraspPlanner
+from sqpd_core.planning.grasp import GraspPlanner, up_axes
 from sqpd_core.planning.gripper import CollisionConfig, Scene, push_collision
 from sqpd_core.planning.push_sampler import (
     PushSamplerConfig,
@@ -151,7 +151,7 @@ def _start_in_workspace(start: np.ndarray, cell: CellGeometry) -> np.ndarray:
 def slender_objects(objects: ObjectSet, ratio: float) -> np.ndarray:
     """(N,) bool: objects whose height (twice the half-extent along their most vertical body
     axis) exceeds ``ratio`` times the smallest of their two other half-extents."""
-    vertical = np.argmax(np.abs(objects.poses[:, 2, :3]), axis=1)
+    vertical = up_axes(objects.poses)
     rows = np.arange(objects.num_objects)
     height = 2.0 * objects.sizes[rows, vertical]
     footprint = np.where(np.arange(3)[None, :] == vertical[:, None], np.inf, objects.sizes)
