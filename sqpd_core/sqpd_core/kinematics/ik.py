@@ -147,7 +147,8 @@ def solve_hand_ik_batch(arm: FrankaArm, targets: np.ndarray, seeds: np.ndarray,
     position_error = np.full(len(q), np.inf)
     orientation_error = np.full(len(q), np.inf)
     window = config.stall_iterations
-    lowest = np.full((iterations + 1, len(q)), np.inf)  # each row's smallest error so far
+    # Each row's smallest error so far, per iteration; kept only where the stall rule is on.
+    lowest = np.full((iterations + 1, len(q)) if window else (0, 0), np.inf)
     steps = np.zeros(len(q), dtype=np.int64)
     for iteration in range(iterations + 1):
         hand, jacobian = arm.hand_jacobians(q[active])
@@ -159,13 +160,14 @@ def solve_hand_ik_batch(arm: FrankaArm, targets: np.ndarray, seeds: np.ndarray,
         orientation_error[active] = np.linalg.norm(error[:, 3:], axis=1)
         done = ((position_error[active] <= config.position_tolerance)
                 & (orientation_error[active] <= config.orientation_tolerance))
-        error_sum = position_error[active] + orientation_error[active]
-        lowest[iteration, active] = (np.minimum(error_sum, lowest[iteration - 1, active])
-                                     if iteration else error_sum)
         keep = ~done
-        if window and iteration >= window:
-            keep &= lowest[iteration, active] <= ((1.0 - config.stall_gain)
-                                                  * lowest[iteration - window, active])
+        if window:
+            error_sum = position_error[active] + orientation_error[active]
+            lowest[iteration, active] = (np.minimum(error_sum, lowest[iteration - 1, active])
+                                         if iteration else error_sum)
+            if iteration >= window:
+                keep &= lowest[iteration, active] <= ((1.0 - config.stall_gain)
+                                                      * lowest[iteration - window, active])
         active, jacobian, error = active[keep], jacobian[keep], error[keep]
         if not len(active) or iteration == iterations:
             break
