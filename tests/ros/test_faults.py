@@ -70,10 +70,11 @@ class _Cell:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.client = _Client(self.context)
-        self.trajectories: list[float] = []  # monotonic time of each arm command
+        #: (monotonic receive time, number of points) of each arm command
+        self.trajectories: list[tuple[float, int]] = []
         self.client.node.create_subscription(
             JointTrajectory, "/panda_arm_controller/joint_trajectory",
-            lambda _: self.trajectories.append(time.monotonic()), 10)
+            lambda msg: self.trajectories.append((time.monotonic(), len(msg.points))), 10)
         self.objects: list[float] = []  # monotonic receive time of each /sqpd/objects
         self.client.node.create_subscription(
             SuperquadricArray, "/sqpd/objects", lambda _: self.objects.append(time.monotonic()),
@@ -110,6 +111,36 @@ class _Cell:
         assert self.client.spin_until(lambda: not ready(), 60.0), "the old server stays"
         self.restart("mpc_planner", params)
         assert self.client.spin_until(ready, 60.0), self.log("mpc_planner")
+
+    def run_killing_mid_push(self, name: str, restart: dict | None) -> tuple[object, float]:
+        """Run a task and SIGKILL ``name`` as soon as the run's first arm trajectory is out
+        (mid-push), then restart it with ``restart`` (None: not). The result and the monotonic
+        time of the kill; fails the test when no run sent a trajectory.
+
+        A run can end before any trajectory (its first pushes refused by the executor's
+        planning while perception moved the scene by > 2 cm: "execution_failed", seen once in
+        CI): then the next scene, 3 at most.
+        """
+        events: dict[str, float] = {}
+        seen = len(self.trajectories)
+
+        def killer() -> None:
+            if "killed" not in events and len(self.trajectories) > seen:
+                events["killed"] = self.kill(name)
+                if restart is not None:
+                    self.restart(name, restart)
+
+        timer = self.client.node.create_timer(0.05, killer)
+        try:
+            for offset in (3, 33, 63):
+                result, _ = self.run(offset, lambda step: None)
+                if "killed" in events:
+                    break
+        finally:  # pass or fail, the next test gets no killer
+            self.client.node.destroy_timer(timer)
+        assert "killed" in events, (f"no arm trajectory in the run: {result.reason} "
+                                    f"({result.message}); {self.log(name)[-2000:]}")
+        return result, events["killed"]
 
     def log(self, name: str) -> str:
         return (self.logs / f"{name}.log").read_text()
@@ -176,7 +207,6 @@ def test_planner_fails_cleanly_without_dynamics_server(cell) -> None:
     def on_step(step: int) -> None:
         if step == 0:
             events["killed"] = cell.kill("dynamics_server")
-            events["commands"] = len(cell.trajectories)
 
     result, steps = cell.run(1, on_step)
     detected = time.monotonic() - events["killed"]
@@ -219,31 +249,14 @@ def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
     # A long execution timeout: the planner must notice the executor leaving the graph (DDS
     # drops a dead participant's endpoints after its lease) well before it.
     cell.restart_planner(PLANNER | {"execution_timeout": 120.0})
-    events: dict[str, float] = {}
-    seen = len(cell.trajectories)
-
-    def killer() -> None:  # kill as soon as the run's first arm trajectory is out: mid-push
-        if "killed" not in events and len(cell.trajectories) > seen:
-            events["killed"] = cell.kill("push_executor")
-
-    timer = cell.client.node.create_timer(0.05, killer)
+    killed: float | None = None
     try:
-        # A run can end before any trajectory (its first pushes refused by the executor's
-        # planning while perception moved the scene by > 2 cm: "execution_failed", seen once in
-        # CI): then the next scene, 3 at most.
-        for offset in (3, 33, 63):
-            result, _ = cell.run(offset, lambda step: None)
-            if "killed" in events:
-                break
-        done = time.monotonic()
-    finally:  # pass or fail, the next test gets the graph back (and no killer)
-        cell.client.node.destroy_timer(timer)
-        if "killed" in events:
+        result, killed = cell.run_killing_mid_push("push_executor", None)
+        detected = time.monotonic() - killed
+    finally:  # pass or fail, the next test gets the graph back
+        if killed is not None:
             cell.restart("push_executor", {})
         cell.restart_planner(PLANNER)
-    assert "killed" in events, (f"no arm trajectory in the run: {result.reason} "
-                                f"({result.message}); {cell.log('push_executor')[-2000:]}")
-    detected = done - events["killed"]
     assert result.reason == "execution_failed", f"{result.reason}: {result.message}"
     assert "left the graph" in result.message, result.message
     assert detected < 60.0, detected  # the participant lease (20 s) plus slack; not 120 s
@@ -253,22 +266,23 @@ def test_push_executor_death_mid_push_ends_the_run_with_a_reason(cell) -> None:
 
 def test_a_sim_bridge_restart_mid_task_is_detected(cell) -> None:
     # A new simulation restarts /clock at 0 (and drops another scene): the run must end, not
-    # wait for an observation "after the push" that its clock will not reach for minutes.
-    events: dict[str, float] = {}
-
-    def on_step(step: int) -> None:
-        if step == 0:
-            events["killed"] = cell.kill("sim_bridge")
-            cell.restart("sim_bridge", BRIDGE)
-            events["commands"] = len(cell.trajectories)
-
-    result, steps = cell.run(4, on_step)
-    assert "killed" in events, f"the run ended before step 0: {result.reason} ({result.message})"
-    detected = time.monotonic() - events["killed"]
+    # wait for an observation or a push result "after" a time its clock will not reach for
+    # minutes. The bridge dies mid-push; the planner's waits are made long (120 s) so that the
+    # restarted bridge's start-up on a loaded machine (over 20 s once in CI) cannot end the
+    # run first with a timeout: only the clock's jump back, once the new /clock comes, can.
+    cell.restart_planner(PLANNER | {"perception_timeout": 120.0, "execution_timeout": 120.0})
+    try:
+        result, killed = cell.run_killing_mid_push("sim_bridge", BRIDGE)
+        detected = time.monotonic() - killed
+    finally:
+        cell.restart_planner(PLANNER)
     assert result.reason == "clock_jumped", f"{result.reason}: {result.message}"
-    assert len(steps) == 1 and len(cell.trajectories) == events["commands"]
-    assert detected < TIMEOUTS["perception_timeout"] + SLACK, detected
-    print(f"FAULT sim_bridge SIGKILL + restart after step 0: failed cleanly ({result.reason}: "
+    # No motion on the old scene reached the new simulation: after the kill only the
+    # executor's stop (a one-point trajectory that holds the arm, sent on the planner's
+    # cancel) may come.
+    after = [points for t, points in cell.trajectories if t > killed]
+    assert all(points == 1 for points in after), after
+    print(f"FAULT sim_bridge SIGKILL + restart mid-push: failed cleanly ({result.reason}: "
           f"{result.message}) {detected:.1f} s after the kill")
 
 

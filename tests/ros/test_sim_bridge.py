@@ -3,6 +3,8 @@ franka_gripper-like gripper action and the ground-truth object poses."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
@@ -130,18 +132,32 @@ def test_reset_scene_returns_the_ground_truth(bridge, ros) -> None:
 # ------------------------------------------------------------------ gripper and ground truth
 @pytest.fixture
 def sim(launch, ros):
-    """A bridge whose gripper action server is up (no camera subscriptions)."""
+    """A bridge whose gripper action server is up and answers this client (no camera
+    subscriptions).
+
+    ``server_is_ready`` says only that the goal *request* path is matched: Fast DDS may still
+    drop the first goal response (:mod:`sqpd_ros.client`; seen in CI, where the resent goal
+    then ran as a second grasp from closed fingers and opened them). So a goal the server
+    refuses (width over the hand's), which moves nothing however often it is sent, is resent
+    until its answer comes; after it the tests' goals are sent once (:func:`_send`).
+    """
     proc = launch("sim_bridge", "--ros-args", "-p", "num_objects:=2", "-p", "seed:=3",
                   "-p", f"tick_rate:={TICK_RATE}")
     gripper = ActionClient(ros.node, MoveGripper, "/sim/gripper/move")
     assert ros.spin_until(gripper.server_is_ready, 60.0), proc.log()
+    refused = ros.send_goal(gripper, MoveGripper.Goal(width=1.0, speed=0.05), timeout=60.0,
+                            resend_after=5.0)
+    assert not refused.accepted, "the handshake goal was accepted"
     return proc, gripper
 
 
 def _send(ros, gripper: ActionClient, feedback: list[float] | None = None, **goal):
-    """Send a MoveGripper goal; the client goal handle (``.accepted`` says if it was)."""
+    """Send a MoveGripper goal once (a resent one would move the fingers a second time; the
+    ``sim`` fixture matched the answer path); the client goal handle (``.accepted`` says if it
+    was)."""
     on_feedback = None if feedback is None else (lambda msg: feedback.append(msg.feedback.width))
-    return ros.send_goal(gripper, MoveGripper.Goal(**goal), feedback_callback=on_feedback)
+    return ros.send_goal(gripper, MoveGripper.Goal(**goal), feedback_callback=on_feedback,
+                         resend_after=math.inf)
 
 
 def _result(ros, handle, timeout: float = 30.0):
@@ -201,7 +217,8 @@ def test_gripper_rejects_invalid_goals(sim, ros) -> None:
                  {"width": 0.04, "speed": 0.0}, {"width": 0.04, "speed": -0.1}):
         assert not _send(ros, gripper, **goal).accepted, goal
     assert _send(ros, gripper, width=0.04, speed=0.05).accepted, "valid goals are still served"
-    assert "rejected gripper goal: width must be in [0, 0.08] m" in proc.log()
+    # (the fixture's handshake goal logged a width of 1.0: these are the test's own goals)
+    assert "rejected gripper goal: width must be in [0, 0.08] m, got 0.09" in proc.log()
     assert "rejected gripper goal: speed must be in (0," in proc.log()
 
 
