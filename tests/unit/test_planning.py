@@ -575,41 +575,6 @@ def test_mpc_does_not_knock_a_slender_object_over(sqpdnet: DynamicsModel) -> Non
     assert moved[None] > 0.01 >= moved[3.0]
 
 
-def test_mpc_does_not_push_an_object_into_a_slender_neighbour(sqpdnet: DynamicsModel) -> None:
-    """The contact rule alone (the knock-over rule's motion threshold out of reach): a cube 1.1
-    cm from a 14 cm tall column, its goal beyond the column. Without the rule the chosen push
-    drives the cube towards the column; with it every push that does is ruled out (infinite
-    cost) and the chosen one does not, while pushes away from the column stay open. With the
-    column 4.6 cm away (beyond contact_gap) the rule changes nothing."""
-    shapes = np.zeros(2, dtype=np.int64)
-    for column_x, near in ((0.465, True), (0.50, False)):
-        objects = boxes([(0.40, 0.0), (column_x, 0.0)],
-                        [(0.03, 0.03, 0.03), (0.024, 0.024, 0.07)])
-        task = Task(TaskKind.MOVING, goals=((0.55, 0.0), (column_x, 0.0)), labelled=True)
-        results = {gap: plan_push(sqpdnet, objects, shapes, task,
-                                  MPCConfig(contact_motion=10.0, contact_gap=gap),
-                                  np.random.default_rng(0))
-                   for gap in (None, 0.02)}
-        off, on = results[None], results[0.02]
-        assert off is not None and on is not None
-        toward = (on.actions[:, 0, 0] == 0) & (np.cos(on.actions[:, 0, 1]) > 1e-9)
-        away = (on.actions[:, 0, 0] == 0) & (np.cos(on.actions[:, 0, 1]) < -1e-9)
-        assert np.cos(off.action[1]) > 0 and off.action[0] == 0, "towards the goal, unruled"
-        if near:
-            assert toward.any() and not np.isfinite(on.costs[toward]).any()
-            assert np.isfinite(on.costs[away]).all()
-            assert not (on.action[0] == 0 and np.cos(on.action[1]) > 1e-9)
-        else:
-            np.testing.assert_array_equal(on.costs, off.costs)
-
-
-def test_contact_gap_is_validated() -> None:
-    for bad in (-0.01, math.inf, math.nan):
-        with pytest.raises(ValueError, match="contact_gap"):
-            MPCConfig(contact_gap=bad)
-    assert MPCConfig(contact_gap=None).contact_gap is None
-
-
 def test_a_stuck_step_is_planned_again_with_longer_sequences(sqpdnet: DynamicsModel) -> None:
     """Interactive moving on eq. 16 alone (no staging term) with the target 10 cm from its goal
     and the only other cube 18 cm beside it: no single push reaches the target, so at horizon 1

@@ -25,13 +25,7 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
    ``slender_ratio`` times its smallest footprint half-width) that is not the pushed one is
    predicted to move more than ``contact_motion`` is ruled out while any sequence without that
    has a finite cost (the target of interactive moving is exempt: moving it by contact is the
-   task). So is a sequence with a push that drives an object towards a neighbour whose
-   footprint lies within ``contact_gap`` of its own, where either of the two is slender (the
-   contact rule): the models often predict such a neighbour to stay, and in the closed loop a
-   standing cylinder next to the pushed object (or pushed into a neighbour) tipped and rolled
-   off the table in every trial that lost an object to the floor (``scripts/fell_off.py``).
-   Pushing the object away from that neighbour stays allowed, so touching objects can still be
-   separated. The best remaining sequence's first push is returned.
+   task). The best remaining sequence's first push is returned.
 6. Stuck rule (``stuck_horizon``, interactive moving only): the target is never pushed, so
    with horizon 1 a push pays off only where an object already lies behind the target; on eq.
    16 alone getting one there takes a push that does not change the cost (the staging term of
@@ -87,10 +81,6 @@ class MPCConfig:
     slender_ratio: float | None = 3.0
     #: A slender object predicted to move more than this without being pushed is knocked [m].
     contact_motion: float = 0.01
-    #: Contact rule (step 5): footprints nearer than this, one of them slender, count as in
-    #: contact, and a push of one of them towards the other is ruled out like a knock [m];
-    #: None turns the rule off.
-    contact_gap: float | None = 0.02
     #: Longest horizon of the stuck rule (step 6 of the module docstring, interactive moving);
     #: a value not above the step's horizon turns it off [pushes].
     stuck_horizon: int = 3
@@ -102,10 +92,6 @@ class MPCConfig:
                                                    and np.isfinite(self.slender_ratio)):
             raise ValueError(f"slender_ratio must be None or finite and > 0, got "
                              f"{self.slender_ratio}")
-        if self.contact_gap is not None and not (self.contact_gap >= 0
-                                                 and np.isfinite(self.contact_gap)):
-            raise ValueError(f"contact_gap must be None or finite and >= 0 [m], got "
-                             f"{self.contact_gap}")
         if not (self.contact_motion > 0 and np.isfinite(self.contact_motion)):
             raise ValueError(f"contact_motion must be finite and > 0 [m], got "
                              f"{self.contact_motion}")
@@ -179,36 +165,6 @@ def _knocked(before: np.ndarray, after: np.ndarray, pushed: np.ndarray, fragile:
     moved = np.linalg.norm(after[..., :2, 3] - before[..., :2, 3], axis=-1) > motion
     moved[np.arange(len(pushed)), pushed] = False
     return np.any(moved & fragile[None, :], axis=1)
-
-
-def _toward_contact(poses: np.ndarray, sizes: np.ndarray, shape_class: np.ndarray,
-                    pushed: np.ndarray, yaw: np.ndarray, fragile: np.ndarray,
-                    gap: float) -> np.ndarray:
-    """(K,) bool: pushes that drive the ``pushed`` (K,) object along ``yaw`` (K,) [rad] towards
-    another object whose footprint lies within ``gap`` [m] of its own, one of the two
-    ``fragile`` (N,) (the contact rule, step 5 of the module docstring).
-
-    Args:
-        poses: (K, N, 4, 4) float64 object poses before the push, base frame.
-        sizes: (N, 3) float64 half-extents [m]. shape_class: (N,) ShapeClass values.
-    """
-    k_count, n = poses.shape[:2]
-    rows = np.arange(k_count)
-    centres = poses[..., :2, 3]  # (K, N, 2)
-    offset = centres - centres[rows, pushed][:, None]  # (K, N, 2): from the pushed object
-    distance = np.linalg.norm(offset, axis=-1)
-    toward = offset / np.maximum(distance, 1e-9)[..., None]  # (K, N, 2) unit
-    own = paired_support(poses[rows, pushed][:, None].repeat(n, axis=1).reshape(-1, 4, 4),
-                         np.repeat(sizes[pushed], n, axis=0),
-                         np.repeat(shape_class[pushed], n), toward.reshape(-1, 2))
-    other = paired_support(poses.reshape(-1, 4, 4), np.tile(sizes, (k_count, 1)),
-                           np.tile(shape_class, k_count), -toward.reshape(-1, 2))
-    near = distance - (own + other).reshape(k_count, n) < gap
-    direction = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)  # (K, 2)
-    ahead = np.einsum("kd,knd->kn", direction, toward) > 0.0
-    involved = fragile[None, :] | fragile[pushed][:, None]
-    near[rows, pushed] = False
-    return np.any(near & ahead & involved, axis=1)
 
 
 def _pushable(task: Task, n: int) -> np.ndarray:
@@ -351,11 +307,8 @@ def _plan_horizon(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndar
             valid &= _start_in_workspace(push.start, config.cell)
             collision_s += time.perf_counter() - t0
         nxt = model.predict(poses, objects, push)
-        pushed = rows[:, 0].astype(np.int64)
-        knocked |= valid & _knocked(poses, nxt, pushed, fragile, config.contact_motion)
-        if config.contact_gap is not None:
-            knocked |= valid & _toward_contact(poses, objects.sizes, shape_class, pushed,
-                                               push.yaw, fragile, config.contact_gap)
+        knocked |= valid & _knocked(poses, nxt, rows[:, 0].astype(np.int64), fragile,
+                                    config.contact_motion)
         poses = np.where(valid[:, None, None, None], nxt, poses)
         valid_steps += valid
         actions[:, step] = rows
