@@ -1,8 +1,7 @@
 """Which objects left the table in closed-loop task runs, and the push that tipped them.
 
-Reads ``sqpd task ... --json`` files only (no simulation): an object whose final true centre is
-more than ``--radius`` from the robot base (x, y in the base frame) is off the table (the
-workspace table ends well inside 1 m; an object that fell rolls on the ground). For each such
+Reads ``sqpd task ... --json`` files only (no simulation): an object whose final true centre lies
+below the table top is off the table (on the ground, or on the robot's mount). For each such
 object it prints its shape and posture at the start, the push after which its true centre first
 sank more than ``--tip`` below its start height (tipped) and below the table top (gone), and at
 the tipping push which object the push aimed at (the one whose centre lies nearest the push line
@@ -47,14 +46,13 @@ def _aim(push: list[float], centres: np.ndarray) -> int:
     return int(np.argmin(np.where(offset @ u > 0, across, np.inf)))
 
 
-def report(path: Path, radius: float, tip: float, table_z: float) -> list[str]:
+def report(path: Path, tip: float, table_z: float) -> list[str]:
     """The lines for one task JSON: a total, then one per object off the table."""
     run = json.loads(path.read_text())
     lines = []
     trials = 0
     for record in run["trial_records"]:
-        lost = [i for i, (x, y) in enumerate(record["final_true_xy"])
-                if math.hypot(x, y) > radius]
+        lost = [i for i, pose in enumerate(record["final_true_poses"]) if pose[2][3] < table_z]
         trials += bool(lost)
         pushes = [s["push"] for s in record["step_records"]]
         # (steps + 1, N, 3) true centres [m]: at the start, then after each executed push
@@ -82,8 +80,6 @@ def report(path: Path, radius: float, tip: float, table_z: float) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", nargs="+", type=Path, help="task JSONs of sqpd task --json")
-    parser.add_argument("--radius", type=float, default=1.0,
-                        help="off the table: final centre this far from the base [m]")
     parser.add_argument("--tip", type=float, default=0.01,
                         help="tipped: the centre this far below its start height [m]")
     parser.add_argument("--table-z", type=float, default=CellGeometry().table_z,
@@ -92,7 +88,7 @@ def main() -> None:
     for path in args.runs:
         if not path.is_file():
             parser.error(f"{path}: no such file")
-        print("\n".join(report(path, args.radius, args.tip, args.table_z)))
+        print("\n".join(report(path, args.tip, args.table_z)))
 
 
 if __name__ == "__main__":
