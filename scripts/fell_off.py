@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from sqpd_core.cell import CellGeometry
+from sqpd_core.data.objects import ShapeClass, shape_class_from_exponents
 
 
 def _first(values: list[float], below: float) -> int | None:
@@ -31,7 +32,7 @@ def _first(values: list[float], below: float) -> int | None:
 
 def _describe(obj: dict[str, Any]) -> str:
     """One true object of a trial record: posture, shape class, half-extents [m]."""
-    shape = "cylinder" if obj["e"][1] > 0.5 else "box"  # e2 = 1: round cross-section
+    shape = ShapeClass(int(shape_class_from_exponents(*obj["e"]))).name.lower()
     posture = "standing" if abs(obj["up"][2]) > 0.9 else "lying"
     half = ", ".join(f"{v:.3f}" for v in obj["size"])
     return f"{posture} {shape} (half-extents {half} m)"
