@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -207,15 +208,27 @@ def test_grasps_across_a_cylinders_round_section_close_through_its_axis() -> Non
     size = np.array([0.03, 0.03, 0.05])  # a standing 6 cm cylinder, 10 cm tall
     cylinder = grasp_candidates(pose, size, ShapeClass.CYLINDER, config)
     top = cylinder.kind == GraspKind.TOP
-    # Top-down the fingers close across the diameter: one position, the hand turned both ways.
-    assert top.sum() == 4  # closing along body x or y, 2 turns each
-    np.testing.assert_allclose(cylinder.tcp[top, :2], np.tile(pose[:2, 3], (4, 1)), atol=1e-12)
+    # Top-down the fingers close across the diameter: one position, the hand turned both ways,
+    # along body x and y turned by 0 .. top_turns - 1 parts of a quarter turn: closing
+    # directions every 90 / top_turns degrees, whatever yaw recognition gave the cylinder.
+    n_top = 4 * config.top_turns
+    assert top.sum() == n_top
+    np.testing.assert_allclose(cylinder.tcp[top, :2], np.tile(pose[:2, 3], (n_top, 1)),
+                               atol=1e-12)
+    closing = cylinder.hand[top, :3, 1]
+    np.testing.assert_allclose(closing[:, 2], 0.0, atol=1e-12)
+    angles = np.sort(np.round(np.degrees(np.arctan2(closing[:, 1], closing[:, 0])) - np.degrees(
+        0.7), 6) % 360.0)
+    np.testing.assert_allclose(angles, np.arange(n_top) * 360.0 / n_top, atol=1e-6)
+    assert (grasp_candidates(pose, size, ShapeClass.CYLINDER, replace(config, top_turns=1)).kind
+            == GraspKind.TOP).sum() == 4  # body x or y only
     box = grasp_candidates(pose, size, ShapeClass.BOX, config)
     assert (box.kind == GraspKind.TOP).sum() == 12  # a square section: 3 positions on each face
     # Side grasps closing along the axis (on the flat ends) still slide along the section.
     side = ~top & np.isclose(cylinder.opening, 0.1)
     assert not side.any()  # 10 cm does not fit the hand
-    assert len(cylinder) < len(box)
+    # Side-on the contacts slide along the axis, as on the square box's faces.
+    assert (~top).sum() == (box.kind == GraspKind.SIDE).sum() == 24
 
 
 def test_the_candidates_of_k_scenes_are_those_of_each_scene() -> None:
@@ -294,6 +307,64 @@ def test_valid_grasps_lists_distinct_grasps_best_first(planner: GraspPlanner) ->
         planner.valid_grasps(scene_of(small), 0, limit=0)
     with pytest.raises(ValueError, match="one scene"):
         planner.valid_grasps(scene_of(small, k=2), 0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1.5, 1.5), min_size=7, max_size=7))
+def test_no_joints_put_the_wrist_above_its_bound(planner: GraspPlanner,
+                                                offset: list[float]) -> None:
+    """highest_wrist (from the hand pose alone) is never below the wrist centre that joints
+    reaching that hand pose give, and is reached (the wrist on top of its circle)."""
+    q = np.array(DEFAULT_CAPTURE_JOINTS) + np.array(offset)
+    wrist = planner.arm.frame_pose("panda_link6", q)[2, 3]
+    assert planner.highest_wrist(planner.arm.hand_pose(q)[None])[0] >= wrist - 1e-9
+
+
+def test_the_wrist_bound_is_tight(planner: GraspPlanner) -> None:
+    rng = np.random.default_rng(0)
+    gaps = []
+    for _ in range(300):
+        q = np.array(DEFAULT_CAPTURE_JOINTS) + rng.uniform(-1.5, 1.5, 7)
+        gaps.append(planner.highest_wrist(planner.arm.hand_pose(q)[None])[0]
+                    - planner.arm.frame_pose("panda_link6", q)[2, 3])
+    assert min(gaps) >= -1e-9 and min(gaps) < 1e-3 and max(gaps) <= 2 * 0.088 + 1e-9
+
+
+def test_the_cost_check_refuses_side_grasps_the_wrist_rule_refuses() -> None:
+    """A side grasp of a low box passes the gripper boxes and has IK, and the executor's
+    envelope refuses it (wrist centre below 13 cm): the cost's check refuses it as well, and
+    keeps the one the executor carries out."""
+    side = GraspPlanner(GraspConfig(kinds=(GraspKind.SIDE,)))
+    low = boxes([(0.45, 0.05)], [(0.02, 0.03, 0.04)])  # 8 cm tall
+    assert side.valid_grasps(scene_of(low), 0, executable=True, limit=60) == []
+    refused = [c for c in side.valid_grasps(scene_of(low), 0, limit=60)
+               if side.arm.frame_pose("panda_link6", c.q)[2, 3] - TABLE_Z < 0.13]
+    assert refused == []
+    tall = boxes([(0.45, 0.05)], [(0.015, 0.03, 0.06)])  # 12 cm tall
+    executable = side.valid_grasps(scene_of(tall), 0, executable=True, limit=60)
+    assert len(executable) == 1 and len(side.valid_grasps(scene_of(tall), 0, limit=60)) >= 1
+
+
+def test_checking_in_rounds_gives_the_grasps_of_checking_all_at_once() -> None:
+    """check_chunk only changes how many candidates a round checks: 1 and more than a
+    scene has give the same grasps, for one and for many scenes (a 4 cm box among
+    neighbours moved by up to 4 cm)."""
+    rng = np.random.default_rng(3)
+    objects = boxes([(0.45, 0.05), (0.45, 0.17), (0.57, 0.02)],
+                    [(0.02, 0.02, 0.02), (0.03, 0.03, 0.05), (0.02, 0.04, 0.03)])
+    scenes = np.broadcast_to(objects.poses, (12, 3, 4, 4)).copy()
+    scenes[:, 1:, :2, 3] += rng.uniform(-0.04, 0.04, (12, 2, 2))
+    many = Scene(scenes, objects.sizes, objects.e1, objects.e2, objects.table_z)
+    one = GraspPlanner(GraspConfig(check_chunk=1))
+    whole = GraspPlanner(GraspConfig(check_chunk=1000))
+    costs = one.terminal_cost(many, 0)
+    np.testing.assert_array_equal(costs, whole.terminal_cost(many, 0))
+    assert 0 < costs.sum() < len(costs)  # some scenes graspable, some not
+    for k in range(3):
+        scene = Scene(scenes[k:k + 1], objects.sizes, objects.e1, objects.e2, objects.table_z)
+        a = one.valid_grasps(scene, 0, limit=20)
+        b = whole.valid_grasps(scene, 0, limit=20)
+        assert [c.hand.tolist() for c in a] == [c.hand.tolist() for c in b]
 
 
 def test_a_4cm_box_has_a_feasible_top_grasp_by_ik(planner: GraspPlanner) -> None:

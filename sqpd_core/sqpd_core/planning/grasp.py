@@ -10,8 +10,15 @@ the remaining axis, each with the hand also turned by pi about its approach axis
 ``2 num_offsets`` = 6 grasps per direction and closing axis (appendix C.3: 6 per direction, 30
 in all; here both closing axes are kept when both fit, so a small cube gets 12 top-down grasps
 and at most 60 in all). Closing across a cylinder's round section keeps the one position on its
-axis (2 grasps): only there are the contacts antipodal. The tool tip sits ``grasp_depth``
-inside the top face (top-down) or the approached face (side).
+axis (2 grasps): only there are the contacts antipodal. A standing cylinder's yaw means
+nothing (recognition fits any), so its top grasps close along body x and y turned by
+0, 1, .., ``top_turns`` - 1 parts of a quarter turn: every 22.5 degrees with the default 4
+(16 top grasps). With body x and y alone, the planner on the recognised yaw and the judge on
+the true one disagreed: in the grasping_clutter run at 213744f, 4 trials ended
+``done_on_perception_only`` after the executed grasp had lifted the cylinder 10 cm, and 12 of
+the run's 20 dropped scenes (8 with 45 degree steps) have a top grasp at some 22.5 degree step
+and none along the body axes. The tool tip sits ``grasp_depth`` inside the top face (top-down)
+or the approached face (side).
 
 A candidate is valid (eq. 15) when the open gripper (``max_width``) is collision-free on its
 approach (a straight line of ``approach_distance`` along the hand z axis into the grasp) against
@@ -21,16 +28,23 @@ the table (:mod:`sqpd_core.planning.gripper`; the target's neighbours grown by
 them than the judge on the true shapes, 0), when the tool tip lies inside the workspace box
 (``cell``; the executor's safety envelope refuses any other grasp goal before planning,
 :meth:`~sqpd_core.planning.safety.SafetyEnvelope.grasp_goal_error`; the hand may be above the box,
-as in a top grasp of an object taller than about 13 cm), and when the hand pose has an inverse
-kinematics solution within the arm's joint limits (:mod:`sqpd_core.kinematics.ik`). Eq. 14's
-terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise. A grasp to carry
-out (a task judged done, the grasp executed; ``best_grasps(..., executable=True)``) must also have
-the executed motion: :meth:`~sqpd_core.planning.trajectory.MotionPlanner.grasp` from
-``start_joints`` (the executor's home, where the arm rests between pushes), IK at every via point of
-approach, descent and lift, and both trajectories inside the executor's safety envelope
-(:class:`~sqpd_core.planning.safety.SafetyEnvelope`): what the push executor plans and checks before
-it moves. Checking the grasp pose and the first via point only let grasps through whose descent had
-no IK (the executor then refused them).
+as in a top grasp of an object taller than about 13 cm), when the hand pose has an inverse
+kinematics solution within the arm's joint limits (:mod:`sqpd_core.kinematics.ik`), and when at
+that solution the wrist centre keeps the executor's envelope height above the table (its rule
+7): side grasps of low objects pass the gripper boxes and IK, and the executor refuses them all
+(in the 20 dropped scenes of the grasping_large run at 213744f, 10 had such a grasp and no
+executable one; with the rule 3). Candidates are checked per scene in order, ``check_chunk`` at
+a time, until the scene has the grasps asked for; a candidate whose wrist centre is too low on
+every IK solution (the highest point of its circle about the joint-7 axis) is never checked.
+Eq. 14's terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise. A
+grasp to carry out (a task judged done, the grasp executed; ``best_grasps(...,
+executable=True)``) must also have the executed motion:
+:meth:`~sqpd_core.planning.trajectory.MotionPlanner.grasp` from ``start_joints`` (the
+executor's home, where the arm rests between pushes), IK at every via point of approach,
+descent and lift, and both trajectories inside the executor's safety envelope
+(:class:`~sqpd_core.planning.safety.SafetyEnvelope`): what the push executor plans and checks
+before it moves. Checking the grasp pose and the first via point only let grasps through whose
+descent had no IK (the executor then refused them).
 """
 
 from __future__ import annotations
@@ -81,6 +95,12 @@ class GraspConfig:
     grasp_depth: float = 0.02  # tool tip inside the top / approached face [m]
     approach_distance: float = 0.10  # straight approach into the grasp, along hand z [m]
     kinds: tuple[GraspKind, ...] = (GraspKind.TOP, GraspKind.SIDE)  # approaches generated
+    #: Top grasps of a standing cylinder close along its body x and y turned by 0, 1, ..,
+    #: top_turns - 1 times a quarter turn / top_turns about its axis [-] (1 = body x, y only).
+    top_turns: int = 4
+    #: Candidates per scene checked per round (GraspPlanner: a scene stops once it has its
+    #: grasps; 8 took 4.6-6.0 s, 16 6.8-7.6 s on 8 x 500 predicted clutter scenes) [-].
+    check_chunk: int = 8
     arm_id: str = "panda"  # the arm whose IK and joint limits decide feasibility
     ik: IKConfig = GRASP_IK  # the hand pose's IK (frozen, shared)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
@@ -104,6 +124,10 @@ class GraspConfig:
         if self.max_opening + 2 * self.collision.object_margin >= gripper.max_width:
             raise ValueError(f"max_opening {self.max_opening} m + 2 object_margin must stay "
                              f"below the gripper's opening {gripper.max_width} m")
+        if self.check_chunk < 1:
+            raise ValueError(f"check_chunk must be >= 1, got {self.check_chunk}")
+        if self.top_turns < 1:
+            raise ValueError(f"top_turns must be >= 1, got {self.top_turns}")
         if self.num_offsets < 1:
             raise ValueError(f"num_offsets must be >= 1, got {self.num_offsets}")
         if not 0.0 <= self.offset_fraction < 1.0:
@@ -212,9 +236,10 @@ def scene_grasp_candidates(poses: np.ndarray, size: np.ndarray, shape: ShapeClas
         offsets = np.zeros(1)
     approaches, closings, tcps, openings, kinds = [], [], [], [], []
 
-    def add(approach: np.ndarray, across: list[int], base: np.ndarray, kind: GraspKind) -> None:
+    def add(approach: np.ndarray, across: list[int], base: np.ndarray, kind: GraspKind,
+            frame: dict[int, np.ndarray] = axes) -> None:
         """Grasps closing along each body axis of ``across`` narrow enough for the hand
-        (``approach`` and ``base``: (K, 3))."""
+        (``approach`` and ``base``: (K, 3); ``frame``: the body axes, (K, 3) each)."""
         for closing in (a for a in across if 2 * size[a] <= config.max_opening):
             (slide,) = [a for a in across if a != closing]
             # Across a round section the contacts are antipodal only on the axis: off it the
@@ -222,18 +247,27 @@ def scene_grasp_candidates(poses: np.ndarray, size: np.ndarray, shape: ShapeClas
             # a 1.5 cm offset pushed a 6 cm cylinder 2.3 cm aside and closed on nothing).
             round_section = shape == ShapeClass.CYLINDER and {closing, slide} == {0, 1}
             for offset in (0.0,) if round_section else offsets:
-                tcp = base + offset * size[slide] * axes[slide]
+                tcp = base + offset * size[slide] * frame[slide]
                 for turn in (1.0, -1.0):  # the hand turned by pi about its approach axis
                     approaches.append(approach)
-                    closings.append(turn * axes[closing])
+                    closings.append(turn * frame[closing])
                     tcps.append(tcp)
                     openings.append(2 * size[closing])
                     kinds.append(kind)
 
     if GraspKind.TOP in config.kinds:
         depth = min(config.grasp_depth, size[up])
-        add(np.tile([0.0, 0.0, -1.0], (k_count, 1)), flat,
-            np.column_stack([centre[:, :2], top - depth]), GraspKind.TOP)
+        down = np.tile([0.0, 0.0, -1.0], (k_count, 1))
+        base = np.column_stack([centre[:, :2], top - depth])
+        # A standing cylinder's yaw is arbitrary (recognition fits any): its body x and y are
+        # two of the closing directions, each antipodal, turned by the top_turns fractions of
+        # a quarter turn.
+        standing_cylinder = shape == ShapeClass.CYLINDER and up == 2
+        for j in range(config.top_turns if standing_cylinder else 1):
+            c, s = math.cos(j * math.pi / 2 / config.top_turns), math.sin(
+                j * math.pi / 2 / config.top_turns)
+            turned = {0: c * axes[0] + s * axes[1], 1: c * axes[1] - s * axes[0], 2: axes[2]}
+            add(down, flat, base, GraspKind.TOP, turned)
     if GraspKind.SIDE in config.kinds:
         for a in flat:
             (other,) = [b for b in flat if b != a]
@@ -323,6 +357,13 @@ class GraspPlanner:
         self.elapsed_s = 0.0
         self._motion = MotionPlanner(MotionConfig(arm_id=config.arm_id))
         self._envelope = SafetyEnvelope(SafetyConfig(arm_id=config.arm_id, cell=config.cell))
+        # The wrist centre (link6 origin) circles the joint-7 axis (link7 z) at a fixed radius,
+        # and link7 sits at a fixed pose in the hand frame: both from the model at any joints.
+        q = np.array(config.start_joints)
+        link7 = self.arm.frame_pose(f"{config.arm_id}_link7", q)
+        wrist = self.arm.frame_pose(f"{config.arm_id}_link6", q)[:3, 3] - link7[:3, 3]
+        self._wrist_radius = float(np.linalg.norm(wrist - (wrist @ link7[:3, 2]) * link7[:3, 2]))
+        self._hand_to_link7 = np.linalg.solve(self.arm.hand_pose(q), link7)
 
     def best_grasps(self, scene: Scene, target: int,
                     executable: bool = False) -> list[GraspChoice | None]:
@@ -360,6 +401,28 @@ class GraspPlanner:
         finally:
             self.elapsed_s += time.perf_counter() - t0
 
+    def highest_wrist(self, hands: np.ndarray) -> np.ndarray:
+        """(M,) float64: the highest the wrist centre (link6 origin) can be [m, base frame z]
+        on any joints that reach hand poses ``hands`` (M, 4, 4): the top of its circle about
+        the joint-7 axis, which the hand pose fixes."""
+        link7 = hands @ self._hand_to_link7
+        across = np.sqrt(np.maximum(1.0 - link7[:, 2, 2] ** 2, 0.0))  # |axis x base z|
+        return link7[:, 2, 3] + self._wrist_radius * across
+
+    def wrist_may_clear(self, hands: np.ndarray) -> np.ndarray:
+        """(M,) bool: whether any joints reaching ``hands`` (M, 4, 4) can keep the wrist
+        centre high enough (:meth:`_wrist_clear`); False for most side grasps of low objects."""
+        return (self.highest_wrist(hands) - self.config.cell.table_z
+                >= self._envelope.config.min_wrist_height)
+
+    def _wrist_clear(self, q: np.ndarray) -> bool:
+        """Whether the wrist centre at joints ``q`` (7,) [rad] keeps the safety envelope's
+        height above the table (its rule 7, :mod:`~sqpd_core.planning.safety`): the check of
+        a grasp that is not to be executed. An executable one is judged on its whole motion
+        instead (the executor's IK may reach the pose with the wrist higher than ``q``)."""
+        wrist = self.arm.frame_pose(f"{self.config.arm_id}_link6", q)[2, 3]
+        return bool(wrist - self.config.cell.table_z >= self._envelope.config.min_wrist_height)
+
     def _executable(self, hand: np.ndarray) -> bool:
         """Whether the executor's grasp motion at ``hand`` plans from ``start_joints`` and
         passes its safety envelope (``hand`` as the executor receives it in the goal message:
@@ -391,20 +454,33 @@ class GraspPlanner:
             return choices
         owner = np.repeat(np.arange(k_count), counts)
         hands = np.concatenate([c.hand for c in per_scene if len(c)])
-        stacked = Scene(scene.poses[owner], scene.sizes, scene.e1, scene.e2, scene.table_z)
-        free = ~grasp_collision(stacked, hands, target, self.config)
         first = np.concatenate([[0], np.cumsum(counts)])
-        candidate = np.arange(len(free)) - first[owner]  # index within its scene's candidates
-        rows = np.flatnonzero(free)
-        if len(rows) == 0:
-            return choices
-        ik = solve_hand_ik_seeded(self.arm, hands[rows], self.config.ik)
-        for row, ok, q in zip(rows, ik.success, ik.q, strict=True):  # in candidate order
-            k, c = owner[row], candidate[row]
-            if (ok and len(choices[k]) < limit
-                    and (not executable or self._executable(hands[row]))):
-                choices[k].append(GraspChoice(hands[row], q, float(per_scene[k].opening[c]),
-                                              GraspKind(per_scene[k].kind[c])))
+        candidate = np.arange(len(owner)) - first[owner]  # index within its scene's candidates
+        # Rounds over the candidates in order, ``check_chunk`` of each scene still short of
+        # ``limit`` choices per round: a scene whose first candidates give its choices skips
+        # the collision checks and IK of the rest (the choices are the same as checking all).
+        chunk = max(self.config.check_chunk, limit)
+        wrist_may_clear = self.wrist_may_clear(hands)
+        for begin in range(0, int(counts.max()), chunk):
+            short = np.array([len(c) < limit for c in choices])
+            rows = np.flatnonzero(short[owner] & (candidate >= begin)
+                                  & (candidate < begin + chunk) & wrist_may_clear)
+            if len(rows) == 0:
+                continue
+            checked = Scene(scene.poses[owner[rows]], scene.sizes, scene.e1, scene.e2,
+                            scene.table_z)
+            free = rows[~grasp_collision(checked, hands[rows], target, self.config)]
+            if len(free) == 0:
+                continue
+            ik = solve_hand_ik_seeded(self.arm, hands[free], self.config.ik)
+            for row, ok, q in zip(free, ik.success, ik.q, strict=True):  # in candidate order
+                k, c = owner[row], candidate[row]
+                if (ok and len(choices[k]) < limit
+                        and (self._executable(hands[row]) if executable
+                             else self._wrist_clear(q))):
+                    choices[k].append(GraspChoice(hands[row], q,
+                                                  float(per_scene[k].opening[c]),
+                                                  GraspKind(per_scene[k].kind[c])))
         return choices
 
     def terminal_cost(self, scene: Scene, target: int, executable: bool = False) -> np.ndarray:
