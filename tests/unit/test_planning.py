@@ -33,6 +33,7 @@ from sqpd_core.planning.costs import (
 )
 from sqpd_core.planning.grasp import (
     GRASP_IK,
+    GraspChoice,
     GraspConfig,
     GraspKind,
     GraspPlanner,
@@ -332,14 +333,18 @@ def test_the_wrist_bound_is_tight(planner: GraspPlanner) -> None:
 
 def test_the_cost_check_refuses_side_grasps_the_wrist_rule_refuses() -> None:
     """A side grasp of a low box passes the gripper boxes and has IK, and the executor's
-    envelope refuses it (wrist centre below 13 cm): the cost's check refuses it as well, and
-    keeps the one the executor carries out."""
-    side = GraspPlanner(GraspConfig(kinds=(GraspKind.SIDE,)))
+    envelope refuses it (wrist centre below 13 cm): with cost_wrist_rule the cost's check
+    refuses it as well, and keeps the one the executor carries out."""
+    side = GraspPlanner(GraspConfig(kinds=(GraspKind.SIDE,), cost_wrist_rule=True))
     low = boxes([(0.45, 0.05)], [(0.02, 0.03, 0.04)])  # 8 cm tall
     assert side.valid_grasps(scene_of(low), 0, executable=True, limit=60) == []
-    refused = [c for c in side.valid_grasps(scene_of(low), 0, limit=60)
-               if side.arm.frame_pose("panda_link6", c.q)[2, 3] - TABLE_Z < 0.13]
-    assert refused == []
+
+    def low_wrist(planner: GraspPlanner) -> list[GraspChoice]:
+        return [c for c in planner.valid_grasps(scene_of(low), 0, limit=60)
+                if planner.arm.frame_pose("panda_link6", c.q)[2, 3] - TABLE_Z < 0.13]
+
+    assert low_wrist(side) == []
+    assert len(low_wrist(GraspPlanner(GraspConfig(kinds=(GraspKind.SIDE,))))) >= 4
     tall = boxes([(0.45, 0.05)], [(0.015, 0.03, 0.06)])  # 12 cm tall
     executable = side.valid_grasps(scene_of(tall), 0, executable=True, limit=60)
     assert len(executable) == 1 and len(side.valid_grasps(scene_of(tall), 0, limit=60)) >= 1

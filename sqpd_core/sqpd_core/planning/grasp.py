@@ -29,12 +29,13 @@ them than the judge on the true shapes, 0), when the tool tip lies inside the wo
 (``cell``; the executor's safety envelope refuses any other grasp goal before planning,
 :meth:`~sqpd_core.planning.safety.SafetyEnvelope.grasp_goal_error`; the hand may be above the box,
 as in a top grasp of an object taller than about 13 cm), when the hand pose has an inverse
-kinematics solution within the arm's joint limits (:mod:`sqpd_core.kinematics.ik`), and when at
-that solution the wrist centre keeps the executor's envelope height above the table (its rule
-7): side grasps of low objects pass the gripper boxes and IK, and the executor refuses them all
-(in the 20 dropped scenes of the grasping_large run at 213744f, 10 had such a grasp and no
-executable one; with the rule 3). Candidates are checked per scene in order, ``check_chunk`` at
-a time, until the scene has the grasps asked for; a candidate whose wrist centre is too low on
+kinematics solution within the arm's joint limits (:mod:`sqpd_core.kinematics.ik`). With
+``cost_wrist_rule`` it must also keep, at that solution, the wrist centre at the executor's
+envelope height above the table (its rule 7): side grasps of low objects pass the gripper boxes
+and IK, and the executor refuses them all (in the 20 dropped scenes of the grasping_large run at
+213744f, 10 had such a grasp and no executable one; with the rule 3). Candidates are checked per
+scene in order, ``check_chunk`` at a time, until the scene has the grasps asked for; for an
+executable grasp (and with ``cost_wrist_rule``) a candidate whose wrist centre is too low on
 every IK solution (the highest point of its circle about the joint-7 axis) is never checked.
 Eq. 14's terminal cost is 0 when a scene has a valid grasp of the target and 1 otherwise. A
 grasp to carry out (a task judged done, the grasp executed; ``best_grasps(...,
@@ -101,6 +102,9 @@ class GraspConfig:
     #: Candidates per scene checked per round (GraspPlanner: a scene stops once it has its
     #: grasps; 8 took 4.6-6.0 s, 16 6.8-7.6 s on 8 x 500 predicted clutter scenes) [-].
     check_chunk: int = 8
+    #: Whether a grasp that is not to be executed (the MPC's terminal cost) must also keep the
+    #: executor's wrist rule at its IK solution (see the module docstring) [-].
+    cost_wrist_rule: bool = False
     arm_id: str = "panda"  # the arm whose IK and joint limits decide feasibility
     ik: IKConfig = GRASP_IK  # the hand pose's IK (frozen, shared)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
@@ -460,7 +464,10 @@ class GraspPlanner:
         # ``limit`` choices per round: a scene whose first candidates give its choices skips
         # the collision checks and IK of the rest (the choices are the same as checking all).
         chunk = max(self.config.check_chunk, limit)
-        wrist_may_clear = self.wrist_may_clear(hands)
+        # The wrist rule: exact for an executable grasp (its envelope applies it), the cost's
+        # check only with ``cost_wrist_rule``.
+        wrist_may_clear = (self.wrist_may_clear(hands) if executable or self.config.cost_wrist_rule
+                           else np.ones(len(hands), dtype=bool))
         for begin in range(0, int(counts.max()), chunk):
             short = np.array([len(c) < limit for c in choices])
             rows = np.flatnonzero(short[owner] & (candidate >= begin)
@@ -477,7 +484,7 @@ class GraspPlanner:
                 k, c = owner[row], candidate[row]
                 if (ok and len(choices[k]) < limit
                         and (self._executable(hands[row]) if executable
-                             else self._wrist_clear(q))):
+                             else not self.config.cost_wrist_rule or self._wrist_clear(q))):
                     choices[k].append(GraspChoice(hands[row], q,
                                                   float(per_scene[k].opening[c]),
                                                   GraspKind(per_scene[k].kind[c])))
