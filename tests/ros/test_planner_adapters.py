@@ -336,8 +336,10 @@ def test_grasping_trials_are_judged_before_the_grasp_and_on_the_lift() -> None:
     grasp of the true target there) and on the executed grasp having lifted the target by
     MIN_LIFT: a 6 cm cylinder standing free and lifted 9 cm is a success although the lifted
     state, judged as a scene, may have no grasp; lifted 1 cm it is ``not_lifted``; walled in by
-    four boxes the planner's ``done`` was on perception only."""
-    from sqpd_ros.task_trials import MIN_LIFT, _judge, _Truth
+    four boxes, where the checks find no grasp, the planner's ``done`` was on perception only
+    unless its executed grasp lifted the target and left the walls where they stood (by
+    GRASP_UNDISTURBED): then that grasp was a valid one."""
+    from sqpd_ros.task_trials import GRASP_UNDISTURBED, MIN_LIFT, _judge, _Truth
 
     planner = GraspPlanner(GraspConfig())
     sizes = np.array([(0.03, 0.03, 0.05), (0.02, 0.03, 0.05), (0.03, 0.02, 0.05),
@@ -362,7 +364,15 @@ def test_grasping_trials_are_judged_before_the_grasp_and_on_the_lift() -> None:
     assert abs(MIN_LIFT - 0.05) < 1e-12
     assert _judge(truth, "done", free, lifted(free, 0.01), CELL, planner)[:2] == ("not_lifted",
                                                                                    True)
-    assert _judge(truth, "done", walled, lifted(walled, 0.09), CELL, planner)[:2] == (
+    assert not _judge(truth, "max_steps", walled, walled, CELL, planner)[1]  # no grasp found
+    assert _judge(truth, "done", walled, lifted(walled, 0.09), CELL, planner)[:2] == (None, True)
+    shoved = lifted(walled, 0.09)
+    shoved[1, 0, 3] += 1.5 * GRASP_UNDISTURBED  # the grasp pushed a wall aside
+    assert _judge(truth, "done", walled, shoved, CELL, planner)[:2] == (
+        "done_on_perception_only", False)
+    shoved[1, 0, 3] -= GRASP_UNDISTURBED  # by under GRASP_UNDISTURBED: undisturbed
+    assert _judge(truth, "done", walled, shoved, CELL, planner)[0] is None
+    assert _judge(truth, "done", walled, lifted(walled, 0.01), CELL, planner)[:2] == (
         "done_on_perception_only", False)
     assert _judge(truth, "max_steps", free, free, CELL, planner)[0] == "max_steps"
     off = free.copy()

@@ -24,8 +24,13 @@ paper's criteria (:func:`sqpd_core.planning.costs.task_done` on the true shapes 
   task is judged on the true state before the grasp, after the last push (the paper's
   criterion: the true target has a valid, executable grasp there), AND the executed grasp must
   have lifted the true target by at least :data:`MIN_LIFT` (else failure ``not_lifted``). The
-  state after the lift is no judge of graspability: a target held 10 cm up has no executable
-  grasp where it hangs;
+  true target has a valid grasp there when the grasp checks find one on the true shapes, or
+  when the executed grasp itself lifted it by MIN_LIFT and moved no other object more than
+  :data:`GRASP_UNDISTURBED`: the checks try a discrete set of grasps on the true body axes,
+  and a grasp planned on the recognised axes (a few degrees off) that the checks do not
+  contain lifted a box among neighbours cleanly (grasping_large, 4 of 20 trials at 7f8ebaa).
+  The state after the lift is no judge of graspability: a target held 10 cm up has no
+  executable grasp where it hangs;
 - an object outside the workspace or below the table top (fell off) = failure ``fell_off``;
 - the step limit = failure ``max_steps``; ``done`` on the recognised but not the true state =
   failure ``done_on_perception_only``; any other stop = failure with the planner's reason.
@@ -92,6 +97,9 @@ MAX_DRAWS = 1000
 DRAW_SEED_STEP = 1000
 #: Rise of the true target's centre a grasping success needs [m]: half the executed lift.
 MIN_LIFT = 0.5 * MotionConfig().lift_height
+#: An executed grasp that lifted the true target by MIN_LIFT and moved no other object more
+#: than this (xy) [m] is itself a valid grasp of the true state (the module docstring).
+GRASP_UNDISTURBED = 0.01
 #: Wall-time metrics of the feedback [ms].
 STEP_TIMES = ("perception_ms", "plan_ms", "prediction_ms", "collision_ms", "grasp_ms",
               "execution_ms")
@@ -312,7 +320,9 @@ def _judge(truth: _Truth, reason: str, last_push: np.ndarray, final: np.ndarray,
     if truth.task.kind in GRASP_TASKS:  # judged before the grasp, then lifted
         target = truth.task.target
         lift = float(final[target, 2, 3] - last_push[target, 2, 3])
-        holds = on_table and _done(truth, last_push, cell, grasp)
+        moved = np.delete(np.linalg.norm(final[:, :2, 3] - last_push[:, :2, 3], axis=1), target)
+        proven = lift >= MIN_LIFT and not np.any(moved > GRASP_UNDISTURBED)
+        holds = on_table and (proven or _done(truth, last_push, cell, grasp))
         done = holds and lift >= MIN_LIFT
     else:
         holds = done = on_table and _done(truth, final, cell, grasp)
