@@ -668,15 +668,6 @@ def test_a_stuck_step_is_planned_again_with_longer_sequences(sqpdnet: DynamicsMo
     assert off.predicted.shape[0] == 1 and off.cost > enough
     assert on.predicted.shape[0] > 1 and on.cost < enough
     assert np.all(on.actions[:, :, 0] == 1)
-    # A stuck round starts stuck_samples sequences with every valid first push.
-    _, counts = np.unique(on.actions[:, 0], axis=0, return_counts=True)
-    assert len(counts) > 10 and np.all(counts == MPCConfig.stuck_samples)
-    assert len(on.actions) == len(counts) * MPCConfig.stuck_samples
-    # Moving is planned again too; a task left out of stuck_tasks keeps its horizon.
-    assert TaskKind.MOVING in MPCConfig.stuck_tasks
-    kept = plan_push(sqpdnet, objects, shapes, task, MPCConfig(stuck_tasks=()),
-                     np.random.default_rng(0))
-    assert kept is not None and kept.predicted.shape[0] == 1
 
 
 def test_staging_gap_has_its_hand_computed_values() -> None:

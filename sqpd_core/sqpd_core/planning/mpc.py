@@ -26,18 +26,17 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
    predicted to move more than ``contact_motion`` is ruled out while any sequence without that
    has a finite cost (the target of interactive moving is exempt: moving it by contact is the
    task). The best remaining sequence's first push is returned.
-6. Stuck rule (``stuck_horizon``, the tasks of ``stuck_tasks``): when no sequence is predicted
-   to bring the cost below the current scene's (by the fraction ``stuck_gain``), the step is
-   planned again with one push more per sequence, up to ``stuck_horizon`` pushes, until one is;
-   the lowest-cost plan of those rounds is returned. In a stuck round every valid first push
-   starts ``stuck_samples`` sequences (their later pushes drawn at random), so each first push
-   is tried with some follow-ups. Interactive moving: the target is never pushed, so with
-   horizon 1 a push pays off only where an object already lies behind the target (the staging
-   term of :mod:`~sqpd_core.planning.costs` gives such a push a cost of its own, so fewer steps
-   are stuck). Moving: the stuck steps of the closed loop were ones where the hand fits nowhere
-   useful, where a push that moves a neighbour aside (the cost rises) lets the next one bring
-   an object to its goal. With K random sequences (a random first push each) the rule raised
-   interactive moving from 2 to 4 of 20 trials and gave moving 9 against 10 of 20.
+6. Stuck rule (``stuck_horizon``, interactive moving only): the target is never pushed, so
+   with horizon 1 a push pays off only where an object already lies behind the target; on eq.
+   16 alone getting one there takes a push that does not change the cost (the staging term of
+   :mod:`~sqpd_core.planning.costs` gives such a push a cost of its own, so fewer steps are
+   stuck). When no sequence is predicted to bring
+   the cost below the current scene's (by the fraction ``stuck_gain``), the step is planned
+   again with one push more per sequence, up to ``stuck_horizon`` pushes, until one is; the
+   lowest-cost plan of those rounds is returned. In the closed loop (20 trials each) it raised
+   interactive moving from 2 to 4 successes; on moving, where every object can be pushed
+   directly and the stuck steps were ones where the hand fits nowhere useful, it gave 9
+   against 10, so the other tasks keep their horizon.
 
 Actions are the object-relative rows of the PredictPush contract: (object index, yaw [rad, base
 frame], height above the table [m], standoff from the object's centre [m]).
@@ -82,16 +81,11 @@ class MPCConfig:
     slender_ratio: float | None = 3.0
     #: A slender object predicted to move more than this without being pushed is knocked [m].
     contact_motion: float = 0.01
-    #: Longest horizon of the stuck rule (step 6 of the module docstring); a value not above
-    #: the step's horizon turns it off [pushes].
+    #: Longest horizon of the stuck rule (step 6 of the module docstring, interactive moving);
+    #: a value not above the step's horizon turns it off [pushes].
     stuck_horizon: int = 3
     #: A step is stuck when its best cost is above (1 - this) times the current scene's [-].
     stuck_gain: float = 0.05
-    #: The tasks the stuck rule plans again for.
-    stuck_tasks: tuple[TaskKind, ...] = (TaskKind.MOVING, TaskKind.INTERACTIVE_MOVING)
-    #: Stuck rounds: sequences started by every valid first push, their later pushes drawn at
-    #: random (instead of num_sequences sequences with a random first push) [-].
-    stuck_samples: int = 20
 
     def __post_init__(self) -> None:
         if self.slender_ratio is not None and not (self.slender_ratio > 0
@@ -107,10 +101,6 @@ class MPCConfig:
             raise ValueError(f"horizon must be >= 0 (0 = the task's), got {self.horizon}")
         if self.stuck_horizon < 0:
             raise ValueError(f"stuck_horizon must be >= 0, got {self.stuck_horizon}")
-        if self.stuck_samples < 1:
-            raise ValueError(f"stuck_samples must be >= 1, got {self.stuck_samples}")
-        if not all(isinstance(t, TaskKind) for t in self.stuck_tasks):
-            raise ValueError(f"stuck_tasks must be TaskKinds, got {self.stuck_tasks}")
         if not 0 <= self.stuck_gain < 1:
             raise ValueError(f"stuck_gain must lie in [0, 1), got {self.stuck_gain}")
         if not (self.edge_margin >= 0 and np.isfinite(self.edge_margin)):
@@ -186,11 +176,10 @@ def _pushable(task: Task, n: int) -> np.ndarray:
 
 
 def _first_pushes(objects: ObjectSet, shape_class: np.ndarray, task: Task, config: MPCConfig,
-                  rng: np.random.Generator, k: int, exhaustive: bool, repeat: int = 0
+                  rng: np.random.Generator, k: int, exhaustive: bool
                   ) -> tuple[np.ndarray, int, int, float]:
     """(K', 4) float64 object-relative first pushes, the candidate count, the rejections and
-    the wall time of their collision and workspace checks [s]. With ``repeat`` > 0 every valid
-    candidate is ``repeat`` rows, in candidate order (a stuck round); else see step 1."""
+    the wall time of their collision and workspace checks [s]."""
     cands = push_candidates(objects.poses, objects.sizes, shape_class, objects.table_z,
                             config.sampler)
     keep = _pushable(task, objects.num_objects)[cands.object_index]
@@ -204,9 +193,7 @@ def _first_pushes(objects: ObjectSet, shape_class: np.ndarray, task: Task, confi
     index, start, yaw = index[~hit], start[~hit], yaw[~hit]
     if len(yaw) == 0:
         return np.zeros((0, 4)), int(keep.sum()), int(hit.sum()), collision_s
-    if repeat > 0:
-        chosen = np.repeat(np.arange(len(yaw)), repeat)
-    elif exhaustive and len(yaw) <= k:
+    if exhaustive and len(yaw) <= k:
         chosen = np.arange(len(yaw))
     else:
         owners = np.unique(index)
@@ -268,7 +255,7 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
     """
     horizon = config.horizon or task.default_horizon
     best = _plan_horizon(model, objects, shape_class, task, config, rng, planner, horizon)
-    if (best is None or task.kind not in config.stuck_tasks
+    if (best is None or task.kind is not TaskKind.INTERACTIVE_MOVING
             or horizon >= config.stuck_horizon):
         return best
     scene = Scene(objects.poses[None], objects.sizes, objects.e1, objects.e2, objects.table_z)
@@ -277,8 +264,7 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
     collision_s = best.collision_s
     while not best.cost < enough and horizon < config.stuck_horizon:
         horizon += 1
-        longer = _plan_horizon(model, objects, shape_class, task, config, rng, planner, horizon,
-                               repeat=config.stuck_samples)
+        longer = _plan_horizon(model, objects, shape_class, task, config, rng, planner, horizon)
         if longer is None:
             break
         collision_s += longer.collision_s
@@ -289,12 +275,11 @@ def plan_push(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray,
 
 def _plan_horizon(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndarray, task: Task,
                   config: MPCConfig, rng: np.random.Generator, planner: GraspPlanner | None,
-                  horizon: int, repeat: int = 0) -> MPCResult | None:
-    """Steps 1-5 of the module docstring with sequences of ``horizon`` pushes (``repeat``:
-    see :func:`_first_pushes`)."""
+                  horizon: int) -> MPCResult | None:
+    """Steps 1-5 of the module docstring with sequences of ``horizon`` pushes."""
     k = config.num_sequences
     first, num_candidates, num_rejected, collision_s = _first_pushes(
-        objects, shape_class, task, config, rng, k, exhaustive=horizon == 1, repeat=repeat)
+        objects, shape_class, task, config, rng, k, exhaustive=horizon == 1)
     if len(first) == 0:
         return None
     k = len(first)

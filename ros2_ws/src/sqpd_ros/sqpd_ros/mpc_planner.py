@@ -216,11 +216,11 @@ class MPCPlanner(Node):
                         "table: 2 = 0 and 4.8 cm, as the authors' controller clamps them)",
                         bounds=(1, PushSamplerConfig.num_heights))
         self._sampler = PushSamplerConfig(num_heights=heights, tip_ratio=MPC_TIP_RATIO)
-        self._stuck_horizon = param("stuck_horizon", MPCConfig.stuck_horizon, "moving and "
-                                    "interactive moving: a step where no sequence is predicted "
-                                    "to lower the cost is planned again with one push more per "
-                                    "sequence, up to this many (sqpd_core.planning.mpc step 6); "
-                                    "at most the goal's horizon = off", bounds=(0, 20))
+        self._stuck_horizon = param("stuck_horizon", MPCConfig.stuck_horizon, "interactive moving: "
+                                    "a step where no sequence is predicted to lower the cost is "
+                                    "planned again with one push more per sequence, up to this "
+                                    "many (sqpd_core.planning.mpc step 6); at most the goal's "
+                                    "horizon = off", bounds=(0, 20))
         attempts = param("prediction_attempts", 3, "PredictPush requests sent before a run "
                          "fails with dynamics_unavailable", bounds=(1, 100))
         self._retries = param("perception_retries", 3, "observations in a row with another "
