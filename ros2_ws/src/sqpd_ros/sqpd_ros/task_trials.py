@@ -28,7 +28,8 @@ paper's criteria (:func:`sqpd_core.planning.costs.task_done` on the true shapes 
   when the executed grasp itself lifted it by MIN_LIFT and moved no other object more than
   :data:`GRASP_UNDISTURBED`: the checks try a discrete set of grasps on the true body axes,
   and a grasp planned on the recognised axes (a few degrees off) that the checks do not
-  contain lifted a box among neighbours cleanly (grasping_large, 4 of 20 trials at 7f8ebaa).
+  contain lifted a box among neighbours (grasping_large at 7f8ebaa: 4 of 20 trials, 3 of them
+  moving no other object more than 1 cm).
   The state after the lift is no judge of graspability: a target held 10 cm up has no
   executable grasp where it hangs;
 - an object outside the workspace or below the table top (fell off) = failure ``fell_off``;
