@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sqpd_ros.task_trials import GRASP_UNDISTURBED, MIN_LIFT
+from sqpd_ros.task_trials import MIN_LIFT, grasp_proven
 
 
 def rejudged(record: dict) -> bool:
@@ -24,15 +24,14 @@ def rejudged(record: dict) -> bool:
         return True
     if record["reason"] != "done" or record["failure"] == "fell_off":
         return False
-    lift = record["target_lift_m"]
-    if lift is None or lift < MIN_LIFT:
+    if record["target_lift_m"] is None:
         return False
     steps = record["step_records"]
     before = np.array(steps[-1]["true_xyz_after"] if steps
                       else [o["xyz"] for o in record["true_objects"]])[:, :2]
-    moved = np.delete(np.linalg.norm(np.array(record["final_true_xy"]) - before, axis=1),
-                      record["true_target"])
-    return bool(record["true_task_holds"] or not np.any(moved > GRASP_UNDISTURBED))
+    proven = grasp_proven(record["target_lift_m"], before, np.array(record["final_true_xy"]),
+                          record["true_target"])
+    return proven or (bool(record["true_task_holds"]) and record["target_lift_m"] >= MIN_LIFT)
 
 
 def main() -> None:

@@ -268,8 +268,8 @@ def scene_grasp_candidates(poses: np.ndarray, size: np.ndarray, shape: ShapeClas
         # a quarter turn.
         standing_cylinder = shape == ShapeClass.CYLINDER and up == 2
         for j in range(config.top_turns if standing_cylinder else 1):
-            c, s = math.cos(j * math.pi / 2 / config.top_turns), math.sin(
-                j * math.pi / 2 / config.top_turns)
+            angle = j * (math.pi / 2) / config.top_turns
+            c, s = math.cos(angle), math.sin(angle)
             turned = {0: c * axes[0] + s * axes[1], 1: c * axes[1] - s * axes[0], 2: axes[2]}
             add(down, flat, base, GraspKind.TOP, turned)
     if GraspKind.SIDE in config.kinds:
@@ -470,6 +470,8 @@ class GraspPlanner:
                            else np.ones(len(hands), dtype=bool))
         for begin in range(0, int(counts.max()), chunk):
             short = np.array([len(c) < limit for c in choices])
+            if not short.any():
+                break
             rows = np.flatnonzero(short[owner] & (candidate >= begin)
                                   & (candidate < begin + chunk) & wrist_may_clear)
             if len(rows) == 0:

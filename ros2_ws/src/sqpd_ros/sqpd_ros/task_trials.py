@@ -311,6 +311,14 @@ def _done(truth: _Truth, poses: np.ndarray, cell: CellGeometry,
     return task_done(truth.task, poses, scene, cell, grasp)
 
 
+def grasp_proven(lift: float, before_xy: np.ndarray, after_xy: np.ndarray, target: int) -> bool:
+    """Whether an executed grasp is itself a valid grasp of the true state (the module
+    docstring): it lifted the target by ``lift`` >= MIN_LIFT [m] and moved no other object more
+    than GRASP_UNDISTURBED between the true centres ``before_xy`` and ``after_xy`` (N, 2) [m]."""
+    moved = np.delete(np.linalg.norm(after_xy - before_xy, axis=1), target)
+    return bool(lift >= MIN_LIFT and not np.any(moved > GRASP_UNDISTURBED))
+
+
 def _judge(truth: _Truth, reason: str, last_push: np.ndarray, final: np.ndarray,
            cell: CellGeometry, grasp: GraspPlanner | None) -> tuple[str | None, bool, float | None]:
     """A trial's (failure or None, whether the task holds in the true state, the target's lift
@@ -321,8 +329,7 @@ def _judge(truth: _Truth, reason: str, last_push: np.ndarray, final: np.ndarray,
     if truth.task.kind in GRASP_TASKS:  # judged before the grasp, then lifted
         target = truth.task.target
         lift = float(final[target, 2, 3] - last_push[target, 2, 3])
-        moved = np.delete(np.linalg.norm(final[:, :2, 3] - last_push[:, :2, 3], axis=1), target)
-        proven = lift >= MIN_LIFT and not np.any(moved > GRASP_UNDISTURBED)
+        proven = grasp_proven(lift, last_push[:, :2, 3], final[:, :2, 3], target)
         holds = on_table and (proven or _done(truth, last_push, cell, grasp))
         done = holds and lift >= MIN_LIFT
     else:
