@@ -7,18 +7,22 @@ fault table: the fault, what happened, the time to detect or recover.
 The planner's timeouts are shortened for the tests (sqpd_params.yaml has 30 s; the real cell
 keeps those), so every detection is bounded by a few of them.
 
-After each kill ``fastdds shm clean`` removes the shared-memory files of the dead participant
-(only files no live process holds), as the README's troubleshooting table says to do on the cell:
-in one fresh-clone CI run without it a restarted recognition logged ``Failed init_port
-fastrtps_port25175: open_and_lock_file failed`` and no /sqpd/objects came for 120 s, nor in the
-next tests (Fast DDS's shared-memory transport; upstream eProsima/Fast-DDS issues 2003 and 5737).
+The graph runs on Fast DDS's UDP transport only (``sqpd_bringup/config/fastdds_udp.xml`` with
+ROS_AUTOMATIC_DISCOVERY_RANGE SUBNET, under which rmw_fastrtps adds no transport of its own; as
+the README's troubleshooting table advises for a graph whose nodes may be restarted): over shared
+memory a node restarted after SIGKILL can take the dead one's port, and Fast DDS 2.14 removes the
+old port segment while live participants still write into it (upstream eProsima/Fast-DDS issue
+5053, pull request 4728). Seen in this repository's fresh-clone CI with the shared-memory profile:
+a restarted recognition logged ``Failed init_port fastrtps_port25175: open_and_lock_file failed``
+and published nothing for 120 s; in another run, even with ``fastdds shm clean`` after each kill,
+an mpc_planner started 2 s before the sim_bridge was killed never saw the restarted bridge's
+/clock in 120 s, while the other nodes received its topics.
 """
 
 from __future__ import annotations
 
 import os
 import signal
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,6 +30,7 @@ from pathlib import Path
 import pytest
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sqpd_bringup.cell_graph import FASTDDS_PROFILE_VARIABLE
 from trajectory_msgs.msg import JointTrajectory
 
 from sqpd_core.cell import CellGeometry
@@ -42,6 +47,9 @@ from sqpd_ros.task_trials import (
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 
+#: The cell's Fast DDS profile without shared memory.
+UDP_PROFILE = (Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "sqpd_bringup" / "config"
+               / "fastdds_udp.xml")
 #: mpc_planner's waits in these tests [s, wall].
 TIMEOUTS = {"perception_timeout": 8.0, "server_timeout": 8.0, "prediction_timeout": 6.0,
             "execution_timeout": 20.0}
@@ -82,13 +90,10 @@ class _Cell:
         _wait_graph(self.client, self.config, self.graph)
 
     def kill(self, name: str) -> float:
-        """SIGKILL ``name``, wait for it, clean its shared memory (see the module docstring);
-        the monotonic time of the kill."""
+        """SIGKILL ``name`` and wait for it; the monotonic time of the kill."""
         os.killpg(self.graph.processes[name].pid, signal.SIGKILL)
         killed = time.monotonic()
         self.graph.processes[name].wait(30.0)
-        subprocess.run(["fastdds", "shm", "clean"], check=True, capture_output=True,
-                       timeout=60.0)
         return killed
 
     def restart(self, name: str, params: dict) -> None:
@@ -177,11 +182,23 @@ class _Cell:
         self.graph.stop()
 
 
+def _shared_memory_users(graph: _Graph) -> list[str]:
+    """The graph's nodes that map a Fast DDS shared-memory segment (``/dev/shm/fastrtps_*``)."""
+    return [name for name, proc in graph.processes.items()
+            if "/dev/shm/fastrtps_" in Path(f"/proc/{proc.pid}/maps").read_text()]
+
+
 @pytest.fixture(scope="module")
 def cell(tmp_path_factory) -> Iterator[_Cell]:
-    c = _Cell(tmp_path_factory.mktemp("faults"))
-    yield c
-    c.close()
+    with pytest.MonkeyPatch.context() as env:  # the nodes inherit it (see the module docstring)
+        env.setenv(FASTDDS_PROFILE_VARIABLE, str(UDP_PROFILE))
+        env.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")  # LOCALHOST adds shared memory
+        c = _Cell(tmp_path_factory.mktemp("faults"))
+        try:
+            assert not _shared_memory_users(c.graph), "the UDP-only profile was not taken"
+            yield c
+        finally:
+            c.close()
 
 
 def test_planner_survives_a_dynamics_server_restart(cell) -> None:

@@ -277,11 +277,30 @@ def test_fastdds_profile_is_the_shipped_one_unless_the_environment_names_one() -
     assert root.find(".//dds:participant", ns).get("is_default_profile") == "true"
 
 
+def test_udp_only_fastdds_profile_is_the_cell_profile_without_shared_memory() -> None:
+    ns = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+
+    def descriptors(name: str) -> dict[str, dict[str, str]]:
+        root = ET.parse(BRINGUP / "config" / name).getroot()
+        assert root.find(".//dds:participant", ns).get("is_default_profile") == "true"
+        used = {e.text for e in root.iterfind(".//dds:userTransports/dds:transport_id", ns)}
+        found = {d.findtext("dds:transport_id", namespaces=ns):
+                 {c.tag.split("}")[1]: c.text for c in d}
+                 for d in root.iterfind(".//dds:transport_descriptor", ns)}
+        assert set(found) == used
+        return found
+
+    cell, udp = descriptors("fastdds.xml"), descriptors("fastdds_udp.xml")
+    assert set(udp) == {"sqpd_udp"} and udp["sqpd_udp"].pop("maxInitialPeersRange") == "32"
+    assert udp == {"sqpd_udp": cell["sqpd_udp"]}  # the same socket buffers
+
+
 def test_share_directory_holds_launch_config_and_rviz() -> None:
     share = Path(get_package_share_directory("sqpd_bringup"))
     for relative in ("launch/sim.launch.py", "launch/real.launch.py", "rviz/sqpd.rviz",
                      "config/sqpd_params.yaml", "config/hand_to_camera.example.yaml",
-                     "config/azure_kinect.yaml", "config/fr3_controllers.yaml"):
+                     "config/azure_kinect.yaml", "config/fr3_controllers.yaml",
+                     "config/fastdds.xml", "config/fastdds_udp.xml"):
         assert (share / relative).is_file(), relative
 
 
