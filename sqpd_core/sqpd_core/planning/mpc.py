@@ -29,10 +29,9 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
    of interactive moving is exempt: moving it by contact is the task). The geometric part is
    there because the model, trained on pushes that toppled nothing (the data generator rejects
    them), predicts a tall cylinder beside the push line all but still where the 20.6 cm wide
-   hand body sweeps through it: in 3 of the 5 ``fell_off`` trials of moving and singulation
-   (20 trials each, at 86c529a and 213744f) the first object to topple was such a cylinder,
-   4.5-8 cm beside the push line, which then rolled off the table (in the other 2, the pushed
-   cylinder itself). The best remaining sequence's first push is returned.
+   hand body sweeps through it: in the closed loop such cylinders toppled, rolled and fell off
+   the table (every ``fell_off`` of moving and singulation, 20 trials each, at 86c529a and
+   213744f). The best remaining sequence's first push is returned.
 6. Stuck rule (``stuck_horizon``, interactive moving only): the target is never pushed, so
    with horizon 1 a push pays off only where an object already lies behind the target; on eq.
    16 alone getting one there takes a push that does not change the cost (the staging term of
