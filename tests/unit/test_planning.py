@@ -46,7 +46,6 @@ from sqpd_core.planning.gripper import (
     Scene,
     push_collision,
     push_hand_poses,
-    push_touches,
     sweep_collision,
 )
 from sqpd_core.planning.mpc import MPCConfig, plan_push, slender_objects
@@ -650,41 +649,6 @@ def test_mpc_does_not_knock_a_slender_object_over(sqpdnet: DynamicsModel) -> Non
         if ratio is not None:
             assert knocked.any()
     assert moved[None] > 0.01 >= moved[3.0]
-
-
-def test_push_touches_what_the_hand_body_sweeps_through_beside_the_push_line() -> None:
-    """A +x push at 4.8 cm on a cube at the origin of the line: the 20.6 cm wide hand body passes
-    over a 14 cm column 6 cm beside the line, not over one 15 cm beside it, nor over a 4 cm cube
-    6 cm beside it (the body rides about 8 cm above the table there)."""
-    objects = boxes([(0.40, 0.0), (0.45, 0.06), (0.45, 0.15), (0.45, -0.06)],
-                    [(0.03, 0.03, 0.03), (0.024, 0.024, 0.07), (0.024, 0.024, 0.07),
-                     (0.02, 0.02, 0.02)])
-    start = np.array([[0.36, 0.0, TABLE_Z + 0.048]])
-    touched = []
-    for n in range(1, 4):
-        check = np.zeros((1, 4), dtype=bool)
-        check[0, n] = True
-        touched.append(bool(push_touches(scene_of(objects), start, np.zeros(1), 0.10, check,
-                                         CollisionConfig())[0]))
-    assert touched == [True, False, False]
-
-
-def test_mpc_does_not_sweep_the_hand_through_a_slender_object(sqpdnet: DynamicsModel) -> None:
-    """A cube to move 10 cm along +x with a 14 cm column 6 cm beside its path: every sequence
-    whose push sweeps the gripper through the column is ruled out, and such sequences exist."""
-    objects = boxes([(0.40, 0.0), (0.45, 0.06)], [(0.03, 0.03, 0.03), (0.024, 0.024, 0.07)])
-    task = Task(TaskKind.MOVING, goals=((0.50, 0.0), (0.45, 0.06)), labelled=True)
-    result = plan_push(sqpdnet, objects, np.zeros(2, dtype=np.int64), task, MPCConfig(),
-                       np.random.default_rng(0))
-    assert result is not None and np.isfinite(result.cost)
-    push = resolve_pushes(result.actions[:, 0], ActionFrame.OBJECT_RELATIVE,
-                          np.broadcast_to(objects.poses, (len(result.actions),
-                                                          *objects.poses.shape)), TABLE_Z)
-    check = (result.actions[:, 0, 0] == 0)[:, None] & np.array([[False, True]])
-    sweeps = push_touches(scene_of(objects, len(result.actions)), push.start, push.yaw, 0.10,
-                          check, CollisionConfig())
-    assert sweeps.any()
-    assert not np.isfinite(result.costs[sweeps]).any()
 
 
 def test_a_stuck_step_is_planned_again_with_longer_sequences(sqpdnet: DynamicsModel) -> None:

@@ -445,26 +445,3 @@ def push_collision(scene: Scene, shape_class: np.ndarray, start: np.ndarray, yaw
     hit |= sweep_collision(hand, heading, free, 0.0, scene, others, config)
     return hit
 
-
-def push_touches(scene: Scene, start: np.ndarray, yaw: np.ndarray, distance: float,
-                 check: np.ndarray, config: CollisionConfig) -> np.ndarray:
-    """Whether the gripper, over the whole push travel, would touch a checked object where it
-    lies now (the scene held still): the knock-over rule's geometric part (see
-    :mod:`sqpd_core.planning.mpc`).
-
-    Args:
-        scene: K scenes, one per push.
-        start: (K, 3) float64 push points, base frame [m].
-        yaw: (K,) float64 push directions [rad].
-        distance: push travel [m].
-        check: (K, N) bool, the objects each push is tested against.
-
-    Returns:
-        (K,) bool, True where the closed gripper's sweep along the push line meets a checked
-        object.
-    """
-    k_count = len(yaw)
-    hand = push_hand_poses(start, yaw, config.tool, config.gripper)
-    heading = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(k_count)], axis=1)
-    return sweep_collision(hand, heading, np.full(k_count, distance), 0.0, scene, check, config)
-

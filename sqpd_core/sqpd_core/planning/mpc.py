@@ -23,15 +23,9 @@ One call of :func:`plan_push` is one MPC step on the recognised scene:
    objects (tall cylinders, boxes on edge) knocked by another object fell over in most of the
    closed-loop failures where something toppled. A sequence where a slender object (height above
    ``slender_ratio`` times its smallest footprint half-width) that is not the pushed one is
-   predicted to move more than ``contact_motion``, or that the gripper would touch anywhere on
-   its push travel with the object held where it lies (:func:`~sqpd_core.planning.gripper.
-   push_touches`), is ruled out while any sequence without that has a finite cost (the target
-   of interactive moving is exempt: moving it by contact is the task). The geometric part is
-   there because the model, trained on pushes that toppled nothing (the data generator rejects
-   them), predicts a tall cylinder beside the push line all but still where the 20.6 cm wide
-   hand body sweeps through it: in the closed loop such cylinders toppled, rolled and fell off
-   the table (every ``fell_off`` of moving and singulation, 20 trials each, at 86c529a and
-   213744f). The best remaining sequence's first push is returned.
+   predicted to move more than ``contact_motion`` is ruled out while any sequence without that
+   has a finite cost (the target of interactive moving is exempt: moving it by contact is the
+   task). The best remaining sequence's first push is returned.
 6. Stuck rule (``stuck_horizon``, interactive moving only): the target is never pushed, so
    with horizon 1 a push pays off only where an object already lies behind the target; on eq.
    16 alone getting one there takes a push that does not change the cost (the staging term of
@@ -60,7 +54,7 @@ from sqpd_core.dynamics.interface import DynamicsModel, ObjectSet
 from sqpd_core.dynamics.rollout import ActionFrame, resolve_pushes
 from sqpd_core.planning.costs import Task, TaskKind, task_cost
 from sqpd_core.planning.grasp import GraspPlanner, up_axes
-from sqpd_core.planning.gripper import CollisionConfig, Scene, push_collision, push_touches
+from sqpd_core.planning.gripper import CollisionConfig, Scene, push_collision
 from sqpd_core.planning.push_sampler import (
     PushSamplerConfig,
     object_tops,
@@ -311,14 +305,6 @@ def _plan_horizon(model: DynamicsModel, objects: ObjectSet, shape_class: np.ndar
             valid &= ~push_collision(scene, shape_class, push.start, push.yaw,
                                      rows[:, 0].astype(np.int64), config.collision)
             valid &= _start_in_workspace(push.start, config.cell)
-            collision_s += time.perf_counter() - t0
-        if fragile.any():  # step 5's geometric part
-            t0 = time.perf_counter()
-            touch = valid[:, None] & fragile[None, :]
-            touch[np.arange(k), rows[:, 0].astype(np.int64)] = False
-            knocked |= push_touches(Scene(poses, objects.sizes, objects.e1, objects.e2,
-                                          objects.table_z), push.start, push.yaw,
-                                    config.cell.push_distance, touch, config.collision)
             collision_s += time.perf_counter() - t0
         nxt = model.predict(poses, objects, push)
         knocked |= valid & _knocked(poses, nxt, rows[:, 0].astype(np.int64), fragile,
