@@ -289,6 +289,19 @@ def _object_surface(size: tuple[float, float, float], e1: float, e2: float,
     return vertices
 
 
+def _inside(x: np.ndarray, y: np.ndarray, z: np.ndarray, half: np.ndarray,
+            strict: bool) -> np.ndarray:
+    """Where points of coordinates ``x``, ``y``, ``z`` (equal shapes) lie in the axis-aligned
+    box of half-extents ``half`` (3,) about the origin: |p_i| < half_i on every axis
+    (``strict``) or <= half_i. Bool, the coordinates' shape.
+
+    Axis by axis: numpy's reduction over a length-3 last axis (``np.all(..., axis=-1)``) took
+    13x as long on (400, 2500, 3) points, and these tests are most of the sweep check's time.
+    """
+    test = np.less if strict else np.less_equal
+    return test(np.abs(x), half[0]) & test(np.abs(y), half[1]) & test(np.abs(z), half[2])
+
+
 def _boxes_overlap(half_a: np.ndarray, rotation: np.ndarray, centre: np.ndarray,
                    half_b: np.ndarray) -> np.ndarray:
     """Whether pairs of oriented boxes overlap, by the separating axis theorem (15 axes).
@@ -309,9 +322,13 @@ def _boxes_overlap(half_a: np.ndarray, rotation: np.ndarray, centre: np.ndarray,
     a = np.broadcast_to(half_a, centre.shape)
     r_abs = np.abs(rotation) + 1e-9  # (T, i, j): |A_i . B_j|
     t = centre
-    overlap = np.all(np.abs(t) <= a + r_abs @ half_b, axis=1)  # A's face axes
+    reach_a = a + r_abs @ half_b
+    overlap = ((np.abs(t[:, 0]) <= reach_a[:, 0]) & (np.abs(t[:, 1]) <= reach_a[:, 1])
+               & (np.abs(t[:, 2]) <= reach_a[:, 2]))  # A's face axes
     t_b = np.einsum("ti,tij->tj", t, rotation)
-    overlap &= np.all(np.abs(t_b) <= np.einsum("ti,tij->tj", a, r_abs) + half_b, axis=1)
+    reach_b = np.einsum("ti,tij->tj", a, r_abs) + half_b
+    overlap &= ((np.abs(t_b[:, 0]) <= reach_b[:, 0]) & (np.abs(t_b[:, 1]) <= reach_b[:, 1])
+                & (np.abs(t_b[:, 2]) <= reach_b[:, 2]))  # B's face axes
     for i in range(3):  # the 9 edge-edge axes A_i x B_j
         i1, i2 = (i + 1) % 3, (i + 2) % 3
         for j in range(3):
@@ -377,8 +394,9 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
             # Prefilter 1, per pose: the object's bounding sphere against the grown box.
             box_center = positions[rows] + (rotation[rows] @ centers[b])[:, None, :]  # (K', S, 3)
             offset = (object_centre[rows, None, :] - box_center) @ rotation[rows]  # box frame
-            gap = np.linalg.norm(np.maximum(np.abs(offset) - halves[b] - margin, 0.0), axis=-1)
-            kk, ss = np.nonzero(gap <= object_radius)
+            out = np.maximum(np.abs(offset) - halves[b] - margin, 0.0)
+            kk, ss = np.nonzero(out[..., 0] ** 2 + out[..., 1] ** 2 + out[..., 2] ** 2
+                                <= object_radius ** 2)
             if len(kk) == 0:
                 continue
             kk = rows[kk]
@@ -393,16 +411,22 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
             if not maybe.any():
                 continue
             kk, relative, shift = kk[maybe], relative[maybe], shift[maybe]
-            # Gripper points inside the object (only those within its grown bounding box).
-            local = box_points[b] @ np.swapaxes(relative, 1, 2) + shift[:, None, :]  # (T, P, 3)
-            pair, point = np.nonzero(np.all(np.abs(local) < grown, axis=-1))
-            inside = np.zeros(len(kk), dtype=bool)
+            # Gripper points inside the object (only those within its grown bounding box);
+            # one matrix product for all T poses, coordinates on axis 1: (T, 3, P).
+            t_count = len(kk)
+            local = ((relative.reshape(-1, 3) @ box_points[b].T).reshape(t_count, 3, -1)
+                     + shift[:, :, None])
+            pair, point = np.nonzero(_inside(local[:, 0], local[:, 1], local[:, 2], grown,
+                                             strict=True))
+            inside = np.zeros(t_count, dtype=bool)
             if len(pair):
-                f = implicit_function(local[pair, point], grown, scene.e1[n], scene.e2[n])
+                f = implicit_function(local[pair, :, point], grown, scene.e1[n], scene.e2[n])
                 inside[pair[f < 1.0]] = True
-            # Object surface points inside the box: box frame = (v - d) A - c_box.
-            in_box = (body[None] - shift[:, None, :]) @ relative - centers[b]
-            contained = np.all(np.abs(in_box) <= halves[b] + margin, axis=-1).any(axis=1)
+            # Object surface points inside the box: box frame = v A - d A - c_box, (T, 3, V).
+            in_box = ((np.swapaxes(relative, 1, 2).reshape(-1, 3) @ body.T).reshape(t_count, 3, -1)
+                      - (np.einsum("ti,tij->tj", shift, relative) + centers[b])[:, :, None])
+            contained = _inside(in_box[:, 0], in_box[:, 1], in_box[:, 2], halves[b] + margin,
+                                strict=False).any(axis=1)
             hit[kk[inside | contained]] = True
     return hit
 
