@@ -411,23 +411,27 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
             if not maybe.any():
                 continue
             kk, relative, shift = kk[maybe], relative[maybe], shift[maybe]
-            # Gripper points inside the object (only those within its grown bounding box);
-            # one matrix product for all T poses, coordinates on axis 1: (T, 3, P).
+            # Object surface points inside the box: box frame = v A - d A - c_box, (T, 3, V);
+            # one matrix product for all T poses, coordinates on axis 1.
             t_count = len(kk)
-            local = ((relative.reshape(-1, 3) @ box_points[b].T).reshape(t_count, 3, -1)
-                     + shift[:, :, None])
-            pair, point = np.nonzero(_inside(local[:, 0], local[:, 1], local[:, 2], grown,
-                                             strict=True))
-            inside = np.zeros(t_count, dtype=bool)
-            if len(pair):
-                f = implicit_function(local[pair, :, point], grown, scene.e1[n], scene.e2[n])
-                inside[pair[f < 1.0]] = True
-            # Object surface points inside the box: box frame = v A - d A - c_box, (T, 3, V).
             in_box = ((np.swapaxes(relative, 1, 2).reshape(-1, 3) @ body.T).reshape(t_count, 3, -1)
                       - (np.einsum("ti,tij->tj", shift, relative) + centers[b])[:, :, None])
             contained = _inside(in_box[:, 0], in_box[:, 1], in_box[:, 2], halves[b] + margin,
                                 strict=False).any(axis=1)
-            hit[kk[inside | contained]] = True
+            hit[kk[contained]] = True
+            # Gripper points inside the object (only those within its grown bounding box), for
+            # the poses not decided yet: (T', 3, P).
+            rest = np.flatnonzero(~contained)
+            if len(rest) == 0:
+                continue
+            kk, relative, shift = kk[rest], relative[rest], shift[rest]
+            local = ((relative.reshape(-1, 3) @ box_points[b].T).reshape(len(kk), 3, -1)
+                     + shift[:, :, None])
+            pair, point = np.nonzero(_inside(local[:, 0], local[:, 1], local[:, 2], grown,
+                                             strict=True))
+            if len(pair):
+                f = implicit_function(local[pair, :, point], grown, scene.e1[n], scene.e2[n])
+                hit[kk[pair[f < 1.0]]] = True
     return hit
 
 
