@@ -374,6 +374,7 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
     box_points = config.gripper.box_points(width)
     margin = config.object_margin
     hit = np.zeros(k_count, dtype=bool)
+    box_offset = np.einsum("kij,bj->kbi", rotation, centers)  # (K, B, 3) box centres - hand
     for n in range(n_count):
         size = scene.sizes[n]
         grown = size + margin
@@ -383,16 +384,16 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
         for b in range(len(centers)):
             # Prefilter 0, per sweep: the box centre runs along a segment; the box and the
             # object are within their bounding spheres of the segment and the object centre.
-            start_centre = hand_start[:, :3, 3] + rotation @ centers[b]  # (K, 3)
-            rel = object_centre - start_centre
+            rel = object_centre - hand_start[:, :3, 3] - box_offset[:, b]
             along = np.clip(np.einsum("kd,kd->k", rel, direction), 0.0, length)
             reach = float(np.linalg.norm(halves[b])) + margin + object_radius
-            rows = np.flatnonzero(check[:, n] & ~hit & (np.linalg.norm(
-                rel - along[:, None] * direction, axis=1) <= reach))
+            off = rel - along[:, None] * direction
+            rows = np.flatnonzero(check[:, n] & ~hit & (
+                off[:, 0] ** 2 + off[:, 1] ** 2 + off[:, 2] ** 2 <= reach ** 2))
             if len(rows) == 0:
                 continue
             # Prefilter 1, per pose: the object's bounding sphere against the grown box.
-            box_center = positions[rows] + (rotation[rows] @ centers[b])[:, None, :]  # (K', S, 3)
+            box_center = positions[rows] + box_offset[rows, b][:, None, :]  # (K', S, 3)
             offset = (object_centre[rows, None, :] - box_center) @ rotation[rows]  # box frame
             out = np.maximum(np.abs(offset) - halves[b] - margin, 0.0)
             kk, ss = np.nonzero(out[..., 0] ** 2 + out[..., 1] ** 2 + out[..., 2] ** 2
