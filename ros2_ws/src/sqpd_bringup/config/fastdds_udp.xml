@@ -8,9 +8,9 @@
   removes the port segment of a dead process when a restarted one takes the same port, while live
   participants still write into the removed segment: what they send to the restarted node is lost
   (upstream eProsima/Fast-DDS issue 5053, pull request 4728). Seen in this repository's fault tests
-  with fastdds.xml: a live mpc_planner never matched a restarted sim_bridge's /clock in 120 s.
-  Over UDP a restarted participant is discovered like a new one. The cost: every message is copied through
-  the loopback interface instead of shared memory.
+  with fastdds.xml: a live mpc_planner got no /clock from a restarted sim_bridge in 120 s.
+  Over UDP a restarted participant is discovered like a new one. The cost: every message is
+  copied through the loopback interface instead of shared memory.
 
   Use it by pointing FASTRTPS_DEFAULT_PROFILES_FILE here in every shell of the graph (env.sh
   keeps a value that is set already), with ROS_AUTOMATIC_DISCOVERY_RANGE unset or SUBNET: under
