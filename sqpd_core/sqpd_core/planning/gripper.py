@@ -289,17 +289,25 @@ def _object_surface(size: tuple[float, float, float], e1: float, e2: float,
     return vertices
 
 
-def _inside(x: np.ndarray, y: np.ndarray, z: np.ndarray, half: np.ndarray,
-            strict: bool) -> np.ndarray:
-    """Where points of coordinates ``x``, ``y``, ``z`` (equal shapes) lie in the axis-aligned
-    box of half-extents ``half`` (3,) about the origin: |p_i| < half_i on every axis
-    (``strict``) or <= half_i. Bool, the coordinates' shape.
+def _inside(points: np.ndarray, half: np.ndarray, strict: bool) -> np.ndarray:
+    """Where points lie in axis-aligned boxes about the origin: |p_i| < half_i on every axis
+    (``strict``) or <= half_i.
+
+    Args:
+        points: (T, 3, ...) float64, the coordinates on axis 1 [m].
+        half: (3,) or (T, 3) float64 half-extents [m] (one box, or one per row).
+
+    Returns:
+        (T, ...) bool.
 
     Axis by axis: numpy's reduction over a length-3 last axis (``np.all(..., axis=-1)``) took
     13x as long on (400, 2500, 3) points, and these tests are most of the sweep check's time.
     """
     test = np.less if strict else np.less_equal
-    return test(np.abs(x), half[0]) & test(np.abs(y), half[1]) & test(np.abs(z), half[2])
+    extra = (None,) * (points.ndim - 2)  # half's rows against the trailing point axes
+    return (test(np.abs(points[:, 0]), half[(..., 0, *extra)])
+            & test(np.abs(points[:, 1]), half[(..., 1, *extra)])
+            & test(np.abs(points[:, 2]), half[(..., 2, *extra)]))
 
 
 def _boxes_overlap(half_a: np.ndarray, rotation: np.ndarray, centre: np.ndarray,
@@ -322,13 +330,10 @@ def _boxes_overlap(half_a: np.ndarray, rotation: np.ndarray, centre: np.ndarray,
     a = np.broadcast_to(half_a, centre.shape)
     r_abs = np.abs(rotation) + 1e-9  # (T, i, j): |A_i . B_j|
     t = centre
-    reach_a = a + r_abs @ half_b
-    overlap = ((np.abs(t[:, 0]) <= reach_a[:, 0]) & (np.abs(t[:, 1]) <= reach_a[:, 1])
-               & (np.abs(t[:, 2]) <= reach_a[:, 2]))  # A's face axes
+    overlap = _inside(t, a + r_abs @ half_b, strict=False)  # A's face axes
     t_b = np.einsum("ti,tij->tj", t, rotation)
-    reach_b = np.einsum("ti,tij->tj", a, r_abs) + half_b
-    overlap &= ((np.abs(t_b[:, 0]) <= reach_b[:, 0]) & (np.abs(t_b[:, 1]) <= reach_b[:, 1])
-                & (np.abs(t_b[:, 2]) <= reach_b[:, 2]))  # B's face axes
+    overlap &= _inside(t_b, np.einsum("ti,tij->tj", a, r_abs) + half_b,
+                       strict=False)  # B's face axes
     for i in range(3):  # the 9 edge-edge axes A_i x B_j
         i1, i2 = (i + 1) % 3, (i + 2) % 3
         for j in range(3):
@@ -417,8 +422,7 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
             t_count = len(kk)
             in_box = ((np.swapaxes(relative, 1, 2).reshape(-1, 3) @ body.T).reshape(t_count, 3, -1)
                       - (np.einsum("ti,tij->tj", shift, relative) + centers[b])[:, :, None])
-            contained = _inside(in_box[:, 0], in_box[:, 1], in_box[:, 2], halves[b] + margin,
-                                strict=False).any(axis=1)
+            contained = _inside(in_box, halves[b] + margin, strict=False).any(axis=1)
             hit[kk[contained]] = True
             # Gripper points inside the object (only those within its grown bounding box), for
             # the poses not decided yet: (T', 3, P).
@@ -428,8 +432,7 @@ def sweep_collision(hand_start: np.ndarray, direction: np.ndarray, length: np.nd
             kk, relative, shift = kk[rest], relative[rest], shift[rest]
             local = ((relative.reshape(-1, 3) @ box_points[b].T).reshape(len(kk), 3, -1)
                      + shift[:, :, None])
-            pair, point = np.nonzero(_inside(local[:, 0], local[:, 1], local[:, 2], grown,
-                                             strict=True))
+            pair, point = np.nonzero(_inside(local, grown, strict=True))
             if len(pair):
                 f = implicit_function(local[pair, :, point], grown, scene.e1[n], scene.e2[n])
                 hit[kk[pair[f < 1.0]]] = True
