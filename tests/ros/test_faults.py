@@ -29,8 +29,9 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from ament_index_python.packages import get_package_share_directory
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sqpd_bringup.cell_graph import FASTDDS_PROFILE_VARIABLE
+from sqpd_bringup.cell_graph import FASTDDS_PROFILE_VARIABLE, FASTDDS_UDP_PROFILE_FILE
 from trajectory_msgs.msg import JointTrajectory
 
 from sqpd_core.cell import CellGeometry
@@ -47,9 +48,6 @@ from sqpd_ros.task_trials import (
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 
-#: The cell's Fast DDS profile without shared memory.
-UDP_PROFILE = (Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "sqpd_bringup" / "config"
-               / "fastdds_udp.xml")
 #: mpc_planner's waits in these tests [s, wall].
 TIMEOUTS = {"perception_timeout": 8.0, "server_timeout": 8.0, "prediction_timeout": 6.0,
             "execution_timeout": 20.0}
@@ -191,7 +189,8 @@ def _shared_memory_users(graph: _Graph) -> list[str]:
 @pytest.fixture(scope="module")
 def cell(tmp_path_factory) -> Iterator[_Cell]:
     with pytest.MonkeyPatch.context() as env:  # the nodes inherit it (see the module docstring)
-        env.setenv(FASTDDS_PROFILE_VARIABLE, str(UDP_PROFILE))
+        env.setenv(FASTDDS_PROFILE_VARIABLE, str(Path(get_package_share_directory(
+            "sqpd_bringup")) / "config" / FASTDDS_UDP_PROFILE_FILE))
         env.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")  # LOCALHOST adds shared memory
         c = _Cell(tmp_path_factory.mktemp("faults"))
         try:

@@ -23,6 +23,8 @@ import yaml
 from ament_index_python.packages import get_package_share_directory
 from sqpd_bringup.cell_graph import (
     CELL_NODES,
+    FASTDDS_PROFILE_FILE,
+    FASTDDS_UDP_PROFILE_FILE,
     CellArgs,
     LaunchArgumentError,
     cell_nodes,
@@ -37,6 +39,8 @@ from sqpd_core.kinematics.franka import FrankaArm
 ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "ros2_ws" / "src"
 BRINGUP = SRC / "sqpd_bringup"
+#: The XML namespace of Fast DDS profiles.
+DDS_NS = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 LAUNCH = {name: BRINGUP / "launch" / f"{name}.launch.py" for name in ("sim", "real")}
 PARAMS = yaml.safe_load((BRINGUP / "config" / "sqpd_params.yaml").read_text())
 EXAMPLE = BRINGUP / "config" / "hand_to_camera.example.yaml"
@@ -269,28 +273,26 @@ def test_fastdds_profile_is_the_shipped_one_unless_the_environment_names_one() -
     assert variable == "FASTRTPS_DEFAULT_PROFILES_FILE" and Path(path).is_file()
     assert fastdds_profile(share, {variable: "/etc/mine.xml"}) == (variable, "/etc/mine.xml")
     assert os.environ.get(variable) == str(BRINGUP / "config" / "fastdds.xml"), "env.sh sets it"
-    ns = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
     root = ET.parse(path).getroot()
-    defined = {e.text for e in root.iterfind(".//dds:transport_descriptor/dds:transport_id", ns)}
-    used = {e.text for e in root.iterfind(".//dds:userTransports/dds:transport_id", ns)}
+    defined = {e.text for e in
+               root.iterfind(".//dds:transport_descriptor/dds:transport_id", DDS_NS)}
+    used = {e.text for e in root.iterfind(".//dds:userTransports/dds:transport_id", DDS_NS)}
     assert used == defined == {"sqpd_shm", "sqpd_udp"}
-    assert root.find(".//dds:participant", ns).get("is_default_profile") == "true"
+    assert root.find(".//dds:participant", DDS_NS).get("is_default_profile") == "true"
 
 
 def test_udp_only_fastdds_profile_is_the_cell_profile_without_shared_memory() -> None:
-    ns = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
-
     def descriptors(name: str) -> dict[str, dict[str, str]]:
         root = ET.parse(BRINGUP / "config" / name).getroot()
-        assert root.find(".//dds:participant", ns).get("is_default_profile") == "true"
-        used = {e.text for e in root.iterfind(".//dds:userTransports/dds:transport_id", ns)}
-        found = {d.findtext("dds:transport_id", namespaces=ns):
+        assert root.find(".//dds:participant", DDS_NS).get("is_default_profile") == "true"
+        used = {e.text for e in root.iterfind(".//dds:userTransports/dds:transport_id", DDS_NS)}
+        found = {d.findtext("dds:transport_id", namespaces=DDS_NS):
                  {c.tag.split("}")[1]: c.text for c in d}
-                 for d in root.iterfind(".//dds:transport_descriptor", ns)}
+                 for d in root.iterfind(".//dds:transport_descriptor", DDS_NS)}
         assert set(found) == used
         return found
 
-    cell, udp = descriptors("fastdds.xml"), descriptors("fastdds_udp.xml")
+    cell, udp = descriptors(FASTDDS_PROFILE_FILE), descriptors(FASTDDS_UDP_PROFILE_FILE)
     assert set(udp) == {"sqpd_udp"} and udp["sqpd_udp"].pop("maxInitialPeersRange") == "32"
     assert udp == {"sqpd_udp": cell["sqpd_udp"]}  # the same socket buffers
 
@@ -300,7 +302,7 @@ def test_share_directory_holds_launch_config_and_rviz() -> None:
     for relative in ("launch/sim.launch.py", "launch/real.launch.py", "rviz/sqpd.rviz",
                      "config/sqpd_params.yaml", "config/hand_to_camera.example.yaml",
                      "config/azure_kinect.yaml", "config/fr3_controllers.yaml",
-                     "config/fastdds.xml", "config/fastdds_udp.xml"):
+                     f"config/{FASTDDS_PROFILE_FILE}", f"config/{FASTDDS_UDP_PROFILE_FILE}"):
         assert (share / relative).is_file(), relative
 
 

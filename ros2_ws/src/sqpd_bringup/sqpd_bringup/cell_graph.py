@@ -38,6 +38,9 @@ VIEWER_NODE = "live_view"
 FASTDDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
 #: The cell's Fast DDS profile in the package's config/ (transports sized for point clouds).
 FASTDDS_PROFILE_FILE = "fastdds.xml"
+#: The same profile without shared memory, for a graph whose nodes may be restarted while the
+#: others run (the fault tests; README, Troubleshooting).
+FASTDDS_UDP_PROFILE_FILE = "fastdds_udp.xml"
 
 
 def fastdds_profile(share_dir: str, environ: dict[str, str]) -> tuple[str, str]:
